@@ -1,0 +1,32 @@
+cmake_minimum_required(VERSION 3.25)
+project(lidar-focus VERSION 0.1.0 LANGUAGES CXX)
+
+# Executables of every preset land in build/bin so that scripts, tests and users find
+# them in one place (build/bin/lidar-model, later build/bin/lidar-focusd).
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_SOURCE_DIR}/build/bin)
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(LIDAR_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(LIDAR_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(LIDAR_WERROR "Treat compiler warnings as errors" OFF)
+
+include(cmake/LidarWarnings.cmake)
+
+find_package(Boost 1.81 REQUIRED)
+
+add_subdirectory(model)
+add_subdirectory(tools)
+
+if(LIDAR_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(LIDAR_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

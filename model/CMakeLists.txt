@@ -1,0 +1,15 @@
+# lidar::model - the capture-efficiency model: pure computation, no I/O, no threads.
+add_library(lidar_model
+  src/parameters.cpp
+  src/design.cpp
+  src/geometry.cpp
+  src/exact.cpp
+  src/blur.cpp
+  src/monte_carlo.cpp
+)
+add_library(lidar::model ALIAS lidar_model)
+target_include_directories(lidar_model PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+# Boost.Math is used in the implementation only; it stays out of the public headers.
+target_link_libraries(lidar_model PRIVATE Boost::headers)
+target_compile_features(lidar_model PUBLIC cxx_std_20)
+lidar_set_warnings(lidar_model)
