@@ -2,7 +2,6 @@
 add_library(lidar_model
   src/parameters.cpp
   src/design.cpp
-  src/geometry.cpp
   src/exact.cpp
   src/blur.cpp
   src/monte_carlo.cpp

@@ -1,16 +1,21 @@
 #include "lidar/model/parameters.hpp"
 
+#include <array>
+#include <charconv>
 #include <cmath>
-#include <sstream>
 
 namespace lidar::model {
 namespace {
 
+// Shortest text that reads back as the same double: "0.06", not "0.059999999999999998".
+std::string shortest(double value) {
+    std::array<char, 32> buf{};
+    const auto res = std::to_chars(buf.data(), buf.data() + buf.size(), value);
+    return std::string(buf.data(), res.ptr);
+}
+
 std::string describe(const std::string& parameter, double value, const std::string& allowed) {
-    std::ostringstream out;
-    out.precision(17);
-    out << parameter << " = " << value << " is out of range: must be " << allowed;
-    return out.str();
+    return parameter + " = " + shortest(value) + " is out of range: must be " + allowed;
 }
 
 // Checks lo <= value <= hi (or lo < value when open_lo, value < hi when open_hi) and
@@ -19,11 +24,9 @@ void require(const char* name, double value, double lo, double hi, bool open_lo,
     const bool ok = std::isfinite(value) && (open_lo ? value > lo : value >= lo) &&
                     (open_hi ? value < hi : value <= hi);
     if (ok) return;
-    std::ostringstream allowed;
-    allowed.precision(6);
-    allowed << "finite and in " << (open_lo ? "(" : "[") << lo << ", " << hi
-            << (open_hi ? ")" : "]");
-    throw ParameterError(name, value, allowed.str());
+    const std::string allowed = std::string("finite and in ") + (open_lo ? "(" : "[") +
+                                shortest(lo) + ", " + shortest(hi) + (open_hi ? ")" : "]");
+    throw ParameterError(name, value, allowed);
 }
 
 }  // namespace

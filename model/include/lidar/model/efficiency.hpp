@@ -49,18 +49,17 @@ struct EfficiencyResult {
 };
 
 struct ExactOptions {
-    /// Requested absolute tolerance on eta; 1e-15 <= tolerance <= 0.1.
+    /// Requested absolute tolerance on eta; 1e-14 <= tolerance <= 0.1.
     double tolerance = 1e-10;
     /// Apply the acceptance-cone cut where it can change the answer. When false the cut is
     /// never applied (the paper's simulation ignores it).
     bool acceptance_cone = true;
 };
 
-/// Exact geometric capture efficiency of one scene. Construction precomputes what does
-/// not depend on z; evaluation is allocation-free on the 1-D paths.
+/// Exact geometric capture efficiency of one scene. Evaluation allocates nothing.
 class ExactModel {
 public:
-    /// Throws ParameterError if options.tolerance is outside [1e-15, 0.1].
+    /// Throws ParameterError if options.tolerance is outside [1e-14, 0.1].
     explicit ExactModel(const Scene& scene, ExactOptions options = {});
 
     /// eta at altitude z. Throws ParameterError unless f < z <= 1e12 m.

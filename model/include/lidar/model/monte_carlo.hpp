@@ -6,7 +6,9 @@
 // cone). The paper used 200 beam points x 1e5 mirror points = 2e7 rays per altitude.
 //
 // Reproducible: the same scene, altitude, options and seed give bit-identical results on
-// every platform (the generator and all distributions are the project's own).
+// every platform (the generator and all distributions are the project's own; IEEE-754
+// doubles without fused multiply-add contraction). The seed alone fixes the random
+// streams, so one seed at many altitudes uses common random numbers: a smooth curve.
 // Threads: reentrant; no shared state. Throws ParameterError for bad options or altitude.
 #pragma once
 
@@ -24,9 +26,15 @@ struct MonteCarloOptions {
 };
 
 struct MonteCarloResult {
+    /// sum_i g_i c_i / sum_i g_i n_i over beam points i (profile weight g_i, captured rays
+    /// c_i, unobstructed rays n_i). 0 (with standard_error 0) when no weighted ray reached
+    /// the pupil annulus: in practice, when the obstruction dropped every ray.
     double eta = 0.0;
-    double standard_error = 0.0;  ///< 1-sigma statistical error of eta
-    std::uint64_t rays = 0;       ///< rays traced (including those the obstruction dropped)
+    /// 1-sigma statistical error of eta: the ratio estimator's delta-method error with the
+    /// beam points as clusters; the binomial sqrt(eta (1 - eta)/n) for one beam point. 0 when
+    /// every ray of every beam point was captured, or none was.
+    double standard_error = 0.0;
+    std::uint64_t rays = 0;  ///< rays traced (including those the obstruction dropped)
 };
 
 /// Ray-traced eta at altitude z. Throws ParameterError unless f < z <= 1e12 m and the

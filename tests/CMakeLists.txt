@@ -1,0 +1,20 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One executable per component, linked against that component's target.
+add_executable(model_tests
+  model/parameters_test.cpp
+  model/geometry_test.cpp
+  model/design_test.cpp
+  model/exact_test.cpp
+  model/hard_cases_test.cpp
+  model/blur_test.cpp
+  model/monte_carlo_test.cpp
+)
+# geometry_test reaches the model's private geometry header (templated plane geometry).
+target_include_directories(model_tests PRIVATE ${PROJECT_SOURCE_DIR}/model/src)
+target_link_libraries(model_tests PRIVATE lidar::model GTest::gtest_main)
+lidar_set_warnings(model_tests)
+gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
+
+add_subdirectory(tools)

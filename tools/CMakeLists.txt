@@ -1,0 +1,2 @@
+# Command-line tools built on the project's libraries.
+add_subdirectory(lidar-model)

@@ -1,0 +1,206 @@
+#include "app.hpp"
+
+#include <algorithm>
+#include <array>
+#include <exception>
+#include <string>
+
+#include "cli.hpp"
+#include "commands.hpp"
+#include "lidar/model/parameters.hpp"
+
+namespace lidar::cli {
+namespace {
+
+// The list of commands, in the order --help shows them.
+std::array<const Command*, 3> commands() {
+    return {&table1_command(), &design_command(), &efficiency_command()};
+}
+
+const Command* find_command(std::string_view name) {
+    for (const Command* c : commands()) {
+        if (c->name == name) return c;
+    }
+    return nullptr;
+}
+
+bool is_help(std::string_view arg) {
+    return arg == "--help" || arg == "-h";
+}
+
+// Option descriptions start in this column and are wrapped to fit kWidth.
+constexpr std::size_t kColumn = 30;
+constexpr std::size_t kWidth = 96;
+
+void print_wrapped(std::string_view text, std::FILE* out) {
+    std::size_t used = kColumn;  // the caller has filled the line up to the column
+    bool first = true;
+    while (!text.empty()) {
+        const auto space = text.find(' ');
+        const std::string_view word = text.substr(0, space);
+        text = space == std::string_view::npos ? std::string_view{} : text.substr(space + 1);
+        if (word.empty()) continue;
+        if (!first && used + 1 + word.size() > kWidth) {
+            std::fprintf(out, "\n%*s", static_cast<int>(kColumn), "");
+            used = kColumn;
+        } else if (!first) {
+            std::fputc(' ', out);
+            ++used;
+        }
+        std::fwrite(word.data(), 1, word.size(), out);
+        used += word.size();
+        first = false;
+    }
+    std::fputc('\n', out);
+}
+
+void print_command_help(const Command& command, std::FILE* out) {
+    std::fprintf(out, "Usage: lidar-model %.*s\n\n%.*s\n\nOptions:\n",
+                 static_cast<int>(command.synopsis.size()), command.synopsis.data(),
+                 static_cast<int>(command.description.size()), command.description.data());
+    for (const OptionSpec& o : command.options) {
+        std::string left = "  " + std::string(o.name);
+        if (!o.value_name.empty()) left += " " + std::string(o.value_name);
+        std::string right(o.help);
+        if (o.required) {
+            right += " (required)";
+        } else if (!o.default_value.empty()) {
+            right += " (default " + std::string(o.default_value) + ")";
+        }
+        // Long option names get their description on the next line.
+        if (left.size() + 2 > kColumn) {
+            std::fprintf(out, "%s\n%*s", left.c_str(), static_cast<int>(kColumn), "");
+        } else {
+            std::fprintf(out, "%-*s", static_cast<int>(kColumn), left.c_str());
+        }
+        print_wrapped(right, out);
+    }
+}
+
+void print_help(std::FILE* out) {
+    std::fputs(
+        "lidar-model: the capture-efficiency model of a fiber-coupled lidar receiver\n"
+        "(Jenness, Lysak, Philbrick, Appl. Opt. 36, 1997). SI units throughout: metres,\n"
+        "radians; efficiencies and A_n are dimensionless.\n\n"
+        "Usage:\n",
+        out);
+    for (const Command* c : commands()) {
+        std::fprintf(out, "  lidar-model %.*s\n", static_cast<int>(c->synopsis.size()),
+                     c->synopsis.data());
+    }
+    std::fputs(
+        "  lidar-model help [COMMAND]      (also --help, and COMMAND --help)\n\n"
+        "Exit status: 0 on success; 2 for a bad command line or a value out of range, with\n"
+        "one line \"lidar-model: error: OPTION: ...\" on stderr; 1 for any other failure.\n",
+        out);
+    for (const Command* c : commands()) {
+        std::fputs("\n", out);
+        print_command_help(*c, out);
+    }
+}
+
+// The option that set a model parameter: the model names parameters by the paper's symbols
+// (ParameterError::parameter()), the command line by shorter spellings.
+std::string option_for(std::string_view parameter, const Command& command) {
+    static constexpr std::array<std::pair<std::string_view, std::string_view>, 11> kSpelling{{
+        {"D", "--D"},
+        {"f", "--f"},
+        {"D_o", "--Do"},
+        {"D_t", "--Dt"},
+        {"theta", "--theta"},
+        {"d_f", "--df"},
+        {"A_n", "--na"},
+        {"z", "--z"},
+        {"tolerance", "--tol"},
+        {"q", "--q"},
+        {"beam_points*mirror_points", "--mirror-points"},  // the ray-count limit
+    }};
+    const auto declared = [&](std::string_view option) {
+        return std::any_of(command.options.begin(), command.options.end(),
+                           [&](const OptionSpec& o) { return o.name == option; });
+    };
+    for (const auto& [p, option] : kSpelling) {
+        if (p == parameter && declared(option)) return std::string(option);
+    }
+    // Otherwise the option is the parameter's name with '-' for '_' (fiber_dx -> --fiber-dx,
+    // beam_points -> --beam-points), after any qualifier ("MonteCarloOptions::").
+    const auto last = parameter.find_last_of(":.");
+    std::string guess =
+        "--" + std::string(parameter.substr(last == std::string_view::npos ? 0 : last + 1));
+    std::replace(guess.begin(), guess.end(), '_', '-');
+    if (declared(guess)) return guess;
+    return std::string(parameter);
+}
+
+// One line, whatever the user typed: control characters in echoed input become '?'. An
+// empty subject (nothing to name) leaves out its "SUBJECT: ".
+void print_error(std::FILE* err, std::string_view subject, std::string_view message) {
+    std::string line = "lidar-model: error: ";
+    if (!subject.empty()) line += std::string(subject) + ": ";
+    line += message;
+    std::replace_if(
+        line.begin(), line.end(), [](char c) { return static_cast<unsigned char>(c) < 0x20; }, '?');
+    line += '\n';
+    std::fputs(line.c_str(), err);
+}
+
+int dispatch(std::span<const std::string_view> args, std::FILE* out, const Command*& command) {
+    if (args.empty()) {
+        throw UsageError("", "no command given; see 'lidar-model --help'");
+    }
+    const std::string_view name = args[0];
+    if (is_help(name) || name == "help") {
+        if (name == "help" && args.size() > 1) {
+            const Command* c = find_command(args[1]);
+            if (c == nullptr) throw UsageError(std::string(args[1]), "unknown command");
+            if (args.size() > 2) throw UsageError(std::string(args[2]), "unexpected argument");
+            print_command_help(*c, out);
+        } else {
+            print_help(out);
+        }
+        return kExitOk;
+    }
+    command = find_command(name);
+    if (command == nullptr) {
+        throw UsageError(std::string(name),
+                         "unknown command; expected table1, design, efficiency or help");
+    }
+    const auto rest = args.subspan(1);
+    if (std::any_of(rest.begin(), rest.end(), is_help)) {
+        print_command_help(*command, out);
+        return kExitOk;
+    }
+    const ParsedOptions options(rest, command->options);
+    command->run(options, out);
+    return kExitOk;
+}
+
+}  // namespace
+
+int run(std::span<const std::string_view> args, std::FILE* out, std::FILE* err) noexcept {
+    const Command* command = nullptr;
+    try {
+        const int status = dispatch(args, out, command);
+        if (std::fflush(out) != 0 || std::ferror(out) != 0) {
+            print_error(err, "output", "writing the results failed");
+            return kExitFailure;
+        }
+        return status;
+    } catch (const UsageError& e) {
+        print_error(err, e.subject(), e.what());
+        return kExitUsage;
+    } catch (const model::ParameterError& e) {
+        const std::string subject =
+            command != nullptr ? option_for(e.parameter(), *command) : e.parameter();
+        print_error(err, subject, e.what());
+        return kExitUsage;
+    } catch (const std::exception& e) {
+        print_error(err, "internal error", e.what());
+        return kExitFailure;
+    } catch (...) {
+        print_error(err, "internal error", "unknown exception");
+        return kExitFailure;
+    }
+}
+
+}  // namespace lidar::cli

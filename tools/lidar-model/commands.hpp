@@ -1,0 +1,28 @@
+// The subcommands of lidar-model. Each is a table of options (which is also its --help)
+// and a run function; app.cpp holds the list and does the dispatching and error reporting.
+//
+// Errors: run() throws UsageError or lidar::model::ParameterError for bad input, before
+// it writes anything to `out` wherever the input can be checked up front.
+#pragma once
+
+#include <cstdio>
+#include <span>
+#include <string_view>
+
+#include "cli.hpp"
+
+namespace lidar::cli {
+
+struct Command {
+    std::string_view name;
+    std::string_view synopsis;     ///< the usage line after "lidar-model "
+    std::string_view description;  ///< what it prints, for --help
+    std::span<const OptionSpec> options;
+    void (*run)(const ParsedOptions& options, std::FILE* out);
+};
+
+[[nodiscard]] const Command& table1_command();
+[[nodiscard]] const Command& design_command();
+[[nodiscard]] const Command& efficiency_command();
+
+}  // namespace lidar::cli

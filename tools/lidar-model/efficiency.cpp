@@ -1,0 +1,203 @@
+// lidar-model efficiency: eta(z) and the signal strength of one scene on a list or a grid
+// of altitudes, by the exact model, the Monte Carlo ray tracer or the blur-disk estimate.
+#include "lidar/model/efficiency.hpp"
+
+#include <algorithm>
+#include <array>
+#include <vector>
+
+#include "commands.hpp"
+#include "lidar/model/monte_carlo.hpp"
+#include "records.hpp"
+
+namespace lidar::cli {
+namespace {
+
+constexpr std::array kOptions{
+    OptionSpec{"--D", "M", "mirror (equivalent lens) diameter D, m", "0.40"},
+    OptionSpec{"--f", "M", "focal length f, m", "1.00"},
+    OptionSpec{"--Do", "M", "central obstruction diameter D_o, m (0: none)", "0.05"},
+    OptionSpec{"--Dt", "M", "beam diameter D_t where it leaves the receiver, m", "0.05"},
+    OptionSpec{"--theta", "RAD", "full beam divergence theta, rad", "0.09e-3"},
+    OptionSpec{"--df", "M", "fiber core diameter d_f, m", "1e-3"},
+    OptionSpec{"--na", "X", "fiber numerical aperture A_n (dimensionless)", "0.2"},
+    OptionSpec{"--q", "M", "fiber face offset from the infinity focus, m (> 0: beyond it)",
+               "2.24e-3"},
+    OptionSpec{"--fiber-dx", "M", "fiber decentre in x, m", "0"},
+    OptionSpec{"--fiber-dy", "M", "fiber decentre in y, m", "0"},
+    OptionSpec{"--tilt-x", "RAD", "beam pointing tilt in x, rad", "0"},
+    OptionSpec{"--tilt-y", "RAD", "beam pointing tilt in y, rad", "0"},
+    OptionSpec{"--offset-x", "M", "beam lateral offset in x (biaxial), m", "0"},
+    OptionSpec{"--offset-y", "M", "beam lateral offset in y (biaxial), m", "0"},
+    OptionSpec{"--profile", "gaussian|tophat",
+               "beam profile; for gaussian D_t + theta z is the 1/e^2 diameter", "gaussian"},
+    OptionSpec{"--truncation", "K",
+               "gaussian only: profile cut at K times the 1/e^2 radius (dimensionless)", "1"},
+    OptionSpec{"--z", "LIST|START:STOP:STEP",
+               "altitudes, m: Z1,Z2,... or a grid START + i*STEP up to STOP (included when on "
+               "the grid; the default is 4096 bins of 3.75 m)",
+               "3.75:15360:3.75"},
+    OptionSpec{"--method", "exact|mc|blur",
+               "exact model, Monte Carlo ray trace (slow: beam x mirror points rays per "
+               "altitude), or the blur-disk estimate of Eq. (33)",
+               "exact"},
+    OptionSpec{"--tol", "ABS", "exact only: absolute tolerance on eta (dimensionless)", "1e-10"},
+    OptionSpec{"--seed", "N", "mc only: random seed", "1"},
+    OptionSpec{"--beam-points", "N", "mc only: points over the beam cross-section", "200"},
+    OptionSpec{"--mirror-points", "N", "mc only: points on the mirror per beam point", "100000"},
+    OptionSpec{"--details", "",
+               "add columns: exact: error (estimate, absolute), path, cone (acceptance cone "
+               "evaluated), evaluations (integrand calls); mc: rays (traced)",
+               ""},
+    OptionSpec{"--format", "csv|json", "output format: CSV with a header line, or JSON lines",
+               "csv"},
+    OptionSpec{"--help", "", "print this help and exit", ""},
+};
+
+constexpr std::string_view kDescription =
+    "Capture efficiency eta(z) of one scene and the relative signal strength\n"
+    "signal = eta * (1000 m / z)^2, one row per altitude: columns z, eta, signal, plus\n"
+    "stderr (1-sigma statistical error of eta) for --method mc; --details adds more.\n"
+    "The defaults are the scene of the paper's Fig. 6. Numbers are written in full\n"
+    "(shortest form that reads back to the same double).";
+
+enum class Method { exact, mc, blur };
+
+Method method_of(const ParsedOptions& options) {
+    const auto name = options.choice("--method", {"exact", "mc", "blur"});
+    const Method method = name == "exact" ? Method::exact
+                          : name == "mc"  ? Method::mc
+                                          : Method::blur;
+    // Options that the chosen method would silently ignore are mistakes.
+    const auto only_for = [&](std::string_view option, Method m, std::string_view m_name) {
+        if (method != m && options.given(option)) {
+            throw UsageError(std::string(option),
+                             "applies only to --method " + std::string(m_name));
+        }
+    };
+    only_for("--tol", Method::exact, "exact");
+    for (const std::string_view o : {"--seed", "--beam-points", "--mirror-points"}) {
+        only_for(o, Method::mc, "mc");
+    }
+    if (method == Method::blur && options.given("--details")) {
+        throw UsageError("--details", "has nothing to add for --method blur");
+    }
+    return method;
+}
+
+model::Scene scene_of(const ParsedOptions& options) {
+    const bool gaussian = options.choice("--profile", {"gaussian", "tophat"}) == "gaussian";
+    if (!gaussian && options.given("--truncation")) {
+        throw UsageError("--truncation", "applies only to --profile gaussian");
+    }
+    const model::Receiver receiver(options.number("--D"), options.number("--f"),
+                                   options.number("--Do"));
+    const model::Fiber fiber(options.number("--df"), options.number("--na"));
+    const model::Beam beam(options.number("--Dt"), options.number("--theta"),
+                           gaussian ? model::BeamProfile::gaussian : model::BeamProfile::top_hat,
+                           options.number("--truncation"));
+    const model::Alignment alignment(model::AlignmentValues{
+        .q_m = options.number("--q"),
+        .fiber_dx_m = options.number("--fiber-dx"),
+        .fiber_dy_m = options.number("--fiber-dy"),
+        .tilt_x_rad = options.number("--tilt-x"),
+        .tilt_y_rad = options.number("--tilt-y"),
+        .offset_x_m = options.number("--offset-x"),
+        .offset_y_m = options.number("--offset-y"),
+    });
+    return model::Scene(receiver, fiber, beam, alignment);
+}
+
+std::vector<std::string_view> keys_of(Method method, bool details) {
+    std::vector<std::string_view> keys{"z", "eta", "signal"};
+    if (method == Method::mc) keys.emplace_back("stderr");
+    if (details && method == Method::exact) {
+        keys.insert(keys.end(), {"error", "path", "cone", "evaluations"});
+    }
+    if (details && method == Method::mc) keys.emplace_back("rays");
+    return keys;
+}
+
+// The exact model evaluates the grid in blocks, so that memory stays bounded on long grids
+// and output starts early; every altitude has been checked before the first block.
+void write_exact(const model::Scene& scene, double tolerance, std::span<const double> z,
+                 bool details, RecordWriter& writer) {
+    const model::ExactModel exact(scene, model::ExactOptions{.tolerance = tolerance});
+    constexpr std::size_t kBlock = 4096;
+    std::vector<Cell> cells;
+    for (std::size_t begin = 0; begin < z.size(); begin += kBlock) {
+        const auto block = z.subspan(begin, std::min(kBlock, z.size() - begin));
+        const auto results = exact.on_grid(block);
+        for (std::size_t i = 0; i < block.size(); ++i) {
+            const model::EfficiencyResult& r = results[i];
+            cells.assign({block[i], r.eta, model::signal_strength(r.eta, block[i])});
+            if (details) {
+                cells.insert(cells.end(), {r.error_estimate, model::to_string(r.path),
+                                           r.cone_applied, std::uint64_t{r.evaluations}});
+            }
+            writer.write(cells);
+        }
+    }
+}
+
+// The ray tracer validates its options on the first call, which comes before any output.
+void write_monte_carlo(const model::Scene& scene, const model::MonteCarloOptions& mc,
+                       std::span<const double> z, bool details, RecordWriter& writer) {
+    std::vector<Cell> cells;
+    for (const double zi : z) {
+        const model::MonteCarloResult r = model::trace_efficiency(scene, zi, mc);
+        cells.assign({zi, r.eta, model::signal_strength(r.eta, zi), r.standard_error});
+        if (details) cells.emplace_back(r.rays);
+        writer.write(cells);
+        writer.flush();  // each altitude takes a while: let the user see it
+    }
+}
+
+void write_blur(const model::Scene& scene, std::span<const double> z, RecordWriter& writer) {
+    std::vector<Cell> cells;
+    for (const double zi : z) {
+        const double eta = model::blur_disk_efficiency(scene, zi);
+        cells.assign({zi, eta, model::signal_strength(eta, zi)});
+        writer.write(cells);
+    }
+}
+
+void run(const ParsedOptions& options, std::FILE* out) {
+    // Everything the command line says is checked before the first record is written: the
+    // scene and every altitude here, the method's own options (--tol, the ray counts) as the
+    // method starts.
+    const Method method = method_of(options);
+    const Format format = format_from_name(options.choice("--format", {"csv", "json"}));
+    const bool details = options.given("--details");
+    const model::Scene scene = scene_of(options);
+    const std::vector<double> z = parse_altitudes("--z", options.text("--z"));
+    for (const double zi : z) model::check_altitude(scene, zi);
+
+    RecordWriter writer(out, format, keys_of(method, details));
+    switch (method) {
+        case Method::exact:
+            write_exact(scene, options.number("--tol"), z, details, writer);
+            break;
+        case Method::mc: {
+            const model::MonteCarloOptions mc{.beam_points = options.count("--beam-points"),
+                                              .mirror_points = options.count("--mirror-points"),
+                                              .seed = options.count("--seed")};
+            write_monte_carlo(scene, mc, z, details, writer);
+            break;
+        }
+        case Method::blur:
+            write_blur(scene, z, writer);
+            break;
+    }
+    writer.finish();
+}
+
+}  // namespace
+
+const Command& efficiency_command() {
+    static constexpr Command kCommand{"efficiency", "efficiency [options]", kDescription, kOptions,
+                                      run};
+    return kCommand;
+}
+
+}  // namespace lidar::cli
