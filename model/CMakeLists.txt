@@ -11,4 +11,7 @@ target_include_directories(lidar_model PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_
 # Boost.Math is used in the implementation only; it stays out of the public headers.
 target_link_libraries(lidar_model PRIVATE Boost::headers)
 target_compile_features(lidar_model PUBLIC cxx_std_20)
+# The ray trace promises bit-identical results for a seed on every platform: no fused
+# multiply-add contraction (which aarch64 or -march=native builds would otherwise do).
+target_compile_options(lidar_model PRIVATE -ffp-contract=off)
 lidar_set_warnings(lidar_model)

@@ -9,6 +9,8 @@
 // (relative 1/sqrt(2 (N-1)) for N beam points), again at about 3-4 of its sigmas.
 #include "lidar/model/monte_carlo.hpp"
 
+#include <ostream>
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -328,6 +330,9 @@ struct AcceptanceCase {
     bool acceptance_cone = true;
     std::uint64_t seed = 1;
 };
+
+// GoogleTest prints parameters by this name (in ctest's listing, too) instead of bytes.
+void PrintTo(const AcceptanceCase& c, std::ostream* os) { *os << c.name << " at z = " << c.z_m << " m"; }
 
 // The configurations: the Fig. 6 scene along its curve, then one change at a time
 // (profile, truncation, obstruction, q, fiber decentre, beam tilt and offset, fast
