@@ -51,23 +51,21 @@ using detail::lens_area;
 // |K - G| plus a rounding floor of a few ulp of the L1 norm, both scaled to the interval.
 // (Boost's own integrate() floors its estimate at 2 eps of the value on [-1, 1], unscaled,
 // which overstates the error of short intervals; adaptive refinement needs the true one.)
-template <class Real, unsigned N, class G>
-Real gauss_kronrod_rule(const G& g, Real lo, Real hi, Real* error) {
+// `node(i, sign)` returns the integrand at mean + sign*scale*x[i]; i = 0 is the centre.
+template <class Real, unsigned N, class Node>
+Real combine_rule(const Node& node, Real scale, Real* error) {
     using Kronrod = boost::math::quadrature::gauss_kronrod<Real, N>;
     using Gauss = boost::math::quadrature::gauss<Real, (N - 1) / 2>;
     static_assert(((N - 1) / 2) % 2 == 1, "the centre must be a Gauss node");
-    const auto& x = Kronrod::abscissa();
     const auto& wk = Kronrod::weights();
     const auto& wg = Gauss::weights();
-    const Real mean = Real(0.5) * (lo + hi);
-    const Real scale = Real(0.5) * (hi - lo);
-    const Real f0 = g(mean);
+    const Real f0 = node(std::size_t{0}, Real(0));
     Real k = f0 * wk[0];
     Real gs = f0 * wg[0];
     Real l1 = std::abs(f0) * wk[0];
-    for (std::size_t i = 1; i < x.size(); ++i) {
-        const Real fp = g(mean + scale * x[i]);
-        const Real fm = g(mean - scale * x[i]);
+    for (std::size_t i = 1; i < wk.size(); ++i) {
+        const Real fp = node(i, Real(1));
+        const Real fm = node(i, Real(-1));
         k += (fp + fm) * wk[i];
         l1 += (std::abs(fp) + std::abs(fm)) * wk[i];
         if (i % 2 == 0) gs += (fp + fm) * wg[i / 2];
@@ -76,9 +74,42 @@ Real gauss_kronrod_rule(const G& g, Real lo, Real hi, Real* error) {
     return scale * k;
 }
 
-template <class Real, class G>
-Real gk15(const G& g, Real lo, Real hi, Real* error) {
-    return gauss_kronrod_rule<Real, 15>(g, lo, hi, error);
+template <class Real, unsigned N, class G>
+Real gauss_kronrod_rule(const G& g, Real lo, Real hi, Real* error) {
+    const auto& x = boost::math::quadrature::gauss_kronrod<Real, N>::abscissa();
+    const Real mean = Real(0.5) * (lo + hi);
+    const Real scale = Real(0.5) * (hi - lo);
+    return combine_rule<Real, N>([&](std::size_t i, Real sign) { return g(mean + sign * scale * x[i]); },
+                                 scale, error);
+}
+
+// The cosine substitution r = a + (b - a) u(t), u = (1 - cos t)/2 = sin^2(t/2), with
+// dr = (b - a) sin(t)/2 dt, tabulated at the 15-point nodes on [0, pi]: every piece starts
+// with this pass, and most need no other, so its sines are computed once.
+template <class Real, unsigned N>
+struct SubstitutionTable {
+    // index i, sign +1 -> [i][0], sign -1 -> [i][1]
+    std::array<std::array<Real, 2>, (N + 1) / 2> u{};
+    std::array<std::array<Real, 2>, (N + 1) / 2> jacobian{};  // sin(t)/2
+};
+
+template <class Real, unsigned N>
+const SubstitutionTable<Real, N>& substitution_table() {
+    static const SubstitutionTable<Real, N> table = [] {
+        SubstitutionTable<Real, N> t;
+        const auto& x = boost::math::quadrature::gauss_kronrod<Real, N>::abscissa();
+        const Real half_pi = Real(0.5) * kPi<Real>;
+        for (std::size_t i = 0; i < x.size(); ++i) {
+            for (std::size_t side = 0; side < 2; ++side) {
+                const Real node = half_pi + (side == 0 ? Real(1) : Real(-1)) * half_pi * x[i];
+                const Real s = std::sin(Real(0.5) * node);
+                t.u[i][side] = s * s;
+                t.jacobian[i][side] = Real(0.5) * std::sin(node);
+            }
+        }
+        return t;
+    }();
+    return table;
 }
 
 template <class Real>
@@ -90,27 +121,40 @@ struct Quad {
 
 constexpr std::size_t kMaxIntervals = 400;
 
-// Integrates f over [a, b] with the cosine substitution, refining the interval of largest
-// error estimate until the summed estimate is below abs_tol. Allocation-free.
-template <class Real, class F>
+// Integrates f over [a, b] with the cosine substitution and an N-point Gauss-Kronrod rule,
+// refining the interval of largest error estimate until the summed estimate is
+// below abs_tol. Allocation-free.
+template <class Real, unsigned N, class F>
 Quad<Real> integrate_piece(const F& f, Real a, Real b, Real abs_tol, std::uint32_t& evals) {
     struct Interval {
         Real lo, hi, value, error;
     };
-    const Real half = Real(0.5) * (b - a);
+    const Real width_r = b - a;
     const auto g = [&](Real t) {
         ++evals;
         const Real s = std::sin(Real(0.5) * t);
-        return f(a + Real(2) * half * s * s) * half * std::sin(t);
+        return f(a + width_r * s * s) * Real(0.5) * width_r * std::sin(t);
     };
-    std::array<Interval, kMaxIntervals> iv{};
+    std::array<Interval, kMaxIntervals> iv;  // filled as it grows: no zeroing of 400 slots
     std::size_t n = 0;
     const auto eval = [&](Real lo, Real hi) {
         Real err = 0;
-        const Real v = gk15<Real>(g, lo, hi, &err);
+        const Real v = gauss_kronrod_rule<Real, N>(g, lo, hi, &err);
         return Interval{lo, hi, v, err};
     };
-    iv[n++] = eval(Real(0), kPi<Real>);
+    {
+        const auto& tab = substitution_table<Real, N>();
+        const Real half_pi = Real(0.5) * kPi<Real>;
+        Real err = 0;
+        const Real v = combine_rule<Real, N>(
+            [&](std::size_t i, Real sign) {
+                ++evals;
+                const std::size_t side = sign < 0 ? 1 : 0;
+                return f(a + width_r * tab.u[i][side]) * width_r * tab.jacobian[i][side];
+            },
+            half_pi, &err);
+        iv[n++] = Interval{Real(0), kPi<Real>, v, err};
+    }
     Quad<Real> out;
     for (;;) {
         Real total_err = 0;
@@ -324,6 +368,14 @@ public:
     Evaluator(const Scene& scene, Real tol, bool cone)
         : scene_(scene), tol_(tol), cone_enabled_(cone) {}
 
+    // One piece of a 1-D integral, always with the 15-point rule: a 7-point rule at loose
+    // tolerances saved 10% of the time but its |K7 - G3| estimate missed a narrow
+    // Gaussian's peak by 10x (tests/model/exact_test.cpp, tolerance 0.1).
+    template <class F>
+    Quad<Real> piece(const F& f, Real a, Real b, Real abs_tol, std::uint32_t& evals) const {
+        return integrate_piece<Real, 15>(f, a, b, abs_tol, evals);
+    }
+
     Evaluation<Real> at(double z_m) const {
         check_altitude(scene_, z_m);
         const Real tail_budget = tol_ * Real(1e-3);
@@ -452,7 +504,7 @@ private:
                 if (W == Real(0)) return Real(0);
                 return (all ? Real(1) : fraction(a, a.kappa * r)) * W * r;
             };
-            const Quad<Real> qd = integrate_piece<Real>(f, lo, hi, piece_tol, out.evals);
+            const Quad<Real> qd = piece(f, lo, hi, piece_tol, out.evals);
             sum += qd.value;
             // inner_err is the largest relative error of an arc weight on this piece.
             err += qd.error + inner_err * std::abs(qd.value);
@@ -505,7 +557,7 @@ private:
             };
             for (std::size_t i = 0; i + 1 < nb; ++i) {
                 const Quad<Real> qd =
-                    integrate_piece<Real>(f, br[i], br[i + 1], abs_tol / Real(nb), out.evals);
+                    piece(f, br[i], br[i + 1], abs_tol / Real(nb), out.evals);
                 sum += qd.value;
                 err += qd.error;
                 out.converged = out.converged && qd.converged;
@@ -586,7 +638,7 @@ private:
                 const Real lo = ang[k];
                 const Real hi = k + 1 < na ? ang[k + 1] : ang[0] + Real(2) * kPi<Real>;
                 if (!(hi > lo)) continue;
-                const Quad<Real> qd = integrate_piece<Real>(g, lo, hi, per, out.evals);
+                const Quad<Real> qd = piece(g, lo, hi, per, out.evals);
                 total += qd.value;
                 e_in += qd.error;
             }
@@ -598,7 +650,7 @@ private:
         bool converged = true;
         for (std::size_t i = 0; i + 1 < n_rho; ++i) {
             const Quad<Real> qd =
-                integrate_piece<Real>(f, rho_br[i], rho_br[i + 1], abs_tol / Real(n_rho), out.evals);
+                piece(f, rho_br[i], rho_br[i + 1], abs_tol / Real(n_rho), out.evals);
             sum += qd.value;
             err += qd.error;
             converged = converged && qd.converged;

@@ -31,6 +31,18 @@ Real u_minus_sin_u(Real u) {
     return u - std::sin(u);
 }
 
+/// Area of the circular segment of a disk of radius r cut by a chord of half-length h at
+/// signed distance x from the centre (h^2 + x^2 = r^2): r^2 (u - sin u)/2 with the
+/// half-angle u/2 = atan2(h, x). Small segments use the series of u - sin u; larger ones
+/// use sin u = 2 h x / r^2, which is exact here and saves a sine (cancellation at most a
+/// factor 23, at u = 0.5).
+template <class Real>
+Real segment_area(Real r, Real h, Real x) {
+    const Real half_u = std::atan2(h, x);
+    if (half_u < Real(0.25)) return Real(0.5) * r * r * u_minus_sin_u(Real(2) * half_u);
+    return r * r * half_u - h * x;
+}
+
 /// Area of the intersection of two disks of radii r1, r2 whose centres are d apart.
 /// Exact for disjoint and nested disks; in between it is the sum of two circular
 /// segments, each computed from its half-angle with u - sin(u) so that a segment that is
@@ -47,9 +59,7 @@ Real lens_area(Real r1, Real r2, Real d) {
     // Signed distances from each centre to the chord, towards the other centre.
     const Real x1 = (d * d + (r1 - r2) * (r1 + r2)) / (Real(2) * d);
     const Real x2 = (d * d + (r2 - r1) * (r2 + r1)) / (Real(2) * d);
-    const Real u1 = Real(2) * std::atan2(h, x1);
-    const Real u2 = Real(2) * std::atan2(h, x2);
-    const Real area = Real(0.5) * (r1 * r1 * u_minus_sin_u(u1) + r2 * r2 * u_minus_sin_u(u2));
+    const Real area = segment_area(r1, h, x1) + segment_area(r2, h, x2);
     return std::clamp(area, Real(0), kPi<Real> * r_min * r_min);
 }
 

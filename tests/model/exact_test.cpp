@@ -51,7 +51,7 @@ std::vector<NamedScene> scenes() {
 TEST(Exact, MeetsEveryRequestedToleranceWithAnHonestEstimate) {
     for (const auto& [name, scene] : scenes()) {
         const bool slow = std::string(name).starts_with("cone");
-        for (const double tol : {1e-3, 1e-6, 1e-8, 1e-10, 1e-12}) {
+        for (const double tol : {0.1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12}) {
             if (slow && tol < 1e-8) continue;  // nested 2-D path: kept for the benchmark
             for (const double z : kAltitudes) {
                 EXPECT_TRUE(within_requested_tolerance(scene, z, tol)) << name << " tol " << tol;
