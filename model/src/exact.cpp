@@ -497,6 +497,23 @@ private:
                     continue;
                 }
             }
+            // A piece whose whole contribution is bounded below its share of the tolerance
+            // costs nothing: 0 <= contribution <= F_max * mass, so take the midpoint and
+            // half the bound as the error. F <= fiber area / ring area when the ring is the
+            // larger; the mass is a closed form for a centred beam and for a top-hat.
+            if (e == Real(0) || !a.gaussian) {
+                const Real mass = e == Real(0)
+                                      ? closed_mass_centred(a, lo, hi)
+                                      : lens_area(hi, a.support, e) - lens_area(lo, a.support, e);
+                const Real ring = (a.Rb - a.rb) * (a.Rb + a.rb);
+                const Real f_max = std::min(Real(1), a.rho_f * a.rho_f / ring);
+                const Real bound = f_max * std::max(mass, Real(0));
+                if (bound <= piece_tol) {
+                    sum += Real(0.5) * bound;
+                    err += Real(0.5) * bound;
+                    continue;
+                }
+            }
             quadrature = true;
             Real inner_err = 0;  // largest relative error of an inner arc integral
             const auto f = [&](Real r) {

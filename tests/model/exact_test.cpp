@@ -99,6 +99,22 @@ TEST(Exact, PathsFollowTheScene) {
     EXPECT_EQ(far.eta, 0.0);
 }
 
+TEST(Exact, PiecesBoundedBelowTheToleranceCostNoQuadrature) {
+    // Fig. 6 at 20 m: eta ~ 1e-4. Asked to 1e-2, the bound F <= fiber/ring area times the
+    // closed-form beam mass already settles it; asked to 1e-10, it must integrate.
+    const Scene scene = Scene::paper_fig6();
+    const double truth = static_cast<double>(exact_efficiency_extended(scene, 20.0, 1e-16L, true).eta);
+    const auto loose = ExactModel(scene, ExactOptions{1e-2, true}).at(20.0);
+    EXPECT_EQ(loose.evaluations, 0U);
+    EXPECT_EQ(loose.path, Path::closed_form);
+    EXPECT_LE(std::abs(loose.eta - truth), loose.error_estimate);
+    EXPECT_LE(loose.error_estimate, 1e-2);
+    const auto tight = ExactModel(scene, ExactOptions{1e-10, true}).at(20.0);
+    EXPECT_EQ(tight.path, Path::radial_1d);
+    EXPECT_GT(tight.evaluations, 0U);
+    EXPECT_NEAR(tight.eta, truth, 1e-10);
+}
+
 TEST(Exact, AcceptanceConeIsEvaluatedOnlyWhereItCanMatter) {
     // f/D = 2.25 < 2.449: the marginal ray lies outside the NA-0.2 cone.
     const Scene fast(Receiver(0.4, 0.9, 0.05), Fiber(1e-3, 0.2), Beam(0.05, 0.09e-3, BeamProfile::gaussian),
