@@ -3,7 +3,9 @@ project(lidar-focus VERSION 0.1.0 LANGUAGES CXX)
 
 # Executables of every preset land in build/bin so that scripts, tests and users find
 # them in one place (build/bin/lidar-model, later build/bin/lidar-focusd).
-set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_SOURCE_DIR}/build/bin)
+# LIDAR_OUTPUT_DIRECTORY moves them for a second, side-by-side build tree.
+set(LIDAR_OUTPUT_DIRECTORY ${PROJECT_SOURCE_DIR}/build/bin CACHE PATH "Where executables land")
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${LIDAR_OUTPUT_DIRECTORY})
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)

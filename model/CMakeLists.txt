@@ -1,10 +1,13 @@
-# lidar::model - the capture-efficiency model: pure computation, no I/O, no threads.
+# lidar::model - capture efficiency and the range-binned signal: pure computation, no I/O,
+# no threads.
 add_library(lidar_model
   src/parameters.cpp
   src/design.cpp
   src/exact.cpp
   src/blur.cpp
   src/monte_carlo.cpp
+  src/atmosphere.cpp
+  src/signal.cpp
 )
 add_library(lidar::model ALIAS lidar_model)
 target_include_directories(lidar_model PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)

@@ -10,6 +10,9 @@ add_executable(model_tests
   model/hard_cases_test.cpp
   model/blur_test.cpp
   model/monte_carlo_test.cpp
+  model/atmosphere_test.cpp
+  model/signal_test.cpp
+  model/gate_kernel_test.cpp
 )
 # geometry_test reaches the model's private geometry header (templated plane geometry).
 target_include_directories(model_tests PRIVATE ${PROJECT_SOURCE_DIR}/model/src)
@@ -18,3 +21,4 @@ lidar_set_warnings(model_tests)
 gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(tools)
+

@@ -21,19 +21,20 @@
 // method's, var = N/(N-1) sum_i (g_i c_i - eta g_i n_i)^2 / (sum_i g_i n_i)^2 (N = beam
 // points), or the binomial sqrt(eta(1 - eta)/n_1) for N = 1.
 //
-// Reproducibility: xoshiro256** seeded by SplitMix64, uniform doubles from 53 random bits,
-// points in a disk by rejection from the enclosing square (only +, *, comparisons), and a
-// Gaussian weight computed by our own exp from basic operations. Nothing depends on the
+// Reproducibility: xoshiro256** seeded by SplitMix64, uniform doubles from 53 random bits
+// and our own exp for the Gaussian weight (all in random.hpp), points in a disk by
+// rejection from the enclosing square (only +, *, comparisons). Nothing depends on the
 // standard library's distributions or on libm's rounding of transcendental functions, so
 // the result is bit-identical wherever doubles are IEEE-754 binary64 and the compiler does
 // not contract a*b + c into fused multiply-adds (x86-64 without -mfma does not).
 #include "lidar/model/monte_carlo.hpp"
 
-#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
+
+#include "random.hpp"
 
 namespace lidar::model {
 namespace {
@@ -60,48 +61,8 @@ void check_options(const MonteCarloOptions& options) {
     }
 }
 
-// SplitMix64 (Steele, Lea, Flood 2014): expands the user's 64-bit seed into generator
-// states; any seed, including 0, gives well-mixed non-zero states.
-class SplitMix64 {
-  public:
-    explicit SplitMix64(std::uint64_t seed) noexcept : state_(seed) {}
-    std::uint64_t next() noexcept {
-        std::uint64_t z = (state_ += 0x9e3779b97f4a7c15ULL);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-        return z ^ (z >> 31);
-    }
-
-  private:
-    std::uint64_t state_;
-};
-
-// xoshiro256** 1.0 (Blackman, Vigna 2018). A plain value type: the hot loop copies it into
-// locals so that the state lives in registers.
-struct Xoshiro256StarStar {
-    std::uint64_t s0, s1, s2, s3;
-
-    static Xoshiro256StarStar seeded(SplitMix64& seeder) noexcept {
-        return {seeder.next(), seeder.next(), seeder.next(), seeder.next()};
-    }
-    static constexpr std::uint64_t rotl(std::uint64_t x, int k) noexcept {
-        return (x << k) | (x >> (64 - k));
-    }
-    std::uint64_t next() noexcept {
-        const std::uint64_t result = rotl(s1 * 5, 7) * 9;
-        const std::uint64_t t = s1 << 17;
-        s2 ^= s0;
-        s3 ^= s1;
-        s1 ^= s2;
-        s0 ^= s3;
-        s2 ^= t;
-        s3 = rotl(s3, 45);
-        return result;
-    }
-    // Uniform on [-1, 1) in steps of 2^-52: the top 53 bits as an integer k, 2^-52 k - 1
-    // (both operations exact).
-    double symmetric_unit() noexcept { return static_cast<double>(next() >> 11) * 0x1.0p-52 - 1.0; }
-};
+using detail::SplitMix64;
+using detail::Xoshiro256StarStar;
 
 struct UnitDiskPoint {
     double x;
@@ -121,35 +82,7 @@ inline UnitDiskPoint unit_disk_point(Xoshiro256StarStar& rng) noexcept {
     }
 }
 
-// 1/k! for k = 0..13, the Taylor coefficients of exp.
-constexpr std::array<double, 14> kInverseFactorials = [] {
-    std::array<double, 14> c{};
-    double factorial = 1.0;
-    for (std::size_t k = 0; k < c.size(); ++k) {
-        if (k > 0) factorial *= static_cast<double>(k);
-        c[k] = 1.0 / factorial;
-    }
-    return c;
-}();
-
-// e^x for x <= 0 from +, * and the exact std::ldexp, so that the Gaussian weights are the
-// same on every platform (libm's exp is not correctly rounded everywhere). Cody-Waite
-// reduction x = n ln2 + r, |r| <= ln2/2, with fdlibm's split of ln2 (n ln2_hi is exact for
-// |n| < 2^11), then the Taylor polynomial of degree 13 (truncation below 5e-18 relative).
-// Within 1 ulp of std::exp over [-745, 0] (checked on 2e6 random arguments); 0 below the
-// smallest subnormal.
-double exp_nonpositive(double x) noexcept {
-    if (x < -745.2) return 0.0;
-    constexpr double kInvLn2 = 1.44269504088896338700e+00;
-    constexpr double kLn2Hi = 6.93147180369123816490e-01;
-    constexpr double kLn2Lo = 1.90821492927058770002e-10;
-    const double n = std::floor(x * kInvLn2 + 0.5);
-    const double r = (x - n * kLn2Hi) - n * kLn2Lo;
-    // Horner from 1/13! down to 1/0!; k! is exact in double for k <= 18.
-    double p = kInverseFactorials[13];
-    for (std::size_t k = 13; k-- > 0;) p = p * r + kInverseFactorials[k];
-    return std::ldexp(p, static_cast<int>(n));
-}
+using detail::exp_nonpositive;
 
 // Everything the ray loop needs for one beam point, in the pupil coordinate p = R*u with u
 // in the unit disk. Obstruction, core and cone tests are all on squared lengths.
