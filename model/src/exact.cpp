@@ -33,6 +33,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include <boost/math/quadrature/gauss_kronrod.hpp>
 #include <boost/math/special_functions/bessel.hpp>
@@ -86,25 +87,44 @@ Real gauss_kronrod_rule(const G& g, Real lo, Real hi, Real* error) {
 // The cosine substitution r = a + (b - a) u(t), u = (1 - cos t)/2 = sin^2(t/2), with
 // dr = (b - a) sin(t)/2 dt, tabulated at the 15-point nodes on [0, pi]: every piece starts
 // with this pass, and most need no other, so its sines are computed once.
+// The cosine substitution r = a + (b - a) u(t), u = (1 - cos t)/2 = sin^2(t/2), with
+// dr = (b - a) sin(t)/2 dt, tabulated at the N-point nodes of the dyadic subintervals of
+// [0, pi] down to kTabulatedLevels bisections: every piece starts with the level-0 pass,
+// and refinement halves intervals, so most nodes ever used are in the table and their
+// sines are computed once.
+constexpr unsigned kTabulatedLevels = 5;
+
 template <class Real, unsigned N>
 struct SubstitutionTable {
-    // index i, sign +1 -> [i][0], sign -1 -> [i][1]
-    std::array<std::array<Real, 2>, (N + 1) / 2> u{};
-    std::array<std::array<Real, 2>, (N + 1) / 2> jacobian{};  // sin(t)/2
+    static constexpr std::size_t kHalf = (N + 1) / 2;
+    // Level L, interval i (i < 2^L) starts at offset (2^L - 1) + i; per interval, node i and
+    // side (0: +x, 1: -x).
+    std::vector<std::array<std::array<Real, 2>, kHalf>> u;
+    std::vector<std::array<std::array<Real, 2>, kHalf>> jacobian;  // sin(t)/2
 };
 
 template <class Real, unsigned N>
 const SubstitutionTable<Real, N>& substitution_table() {
     static const SubstitutionTable<Real, N> table = [] {
         SubstitutionTable<Real, N> t;
+        const std::size_t intervals = (std::size_t{1} << (kTabulatedLevels + 1)) - 1;
+        t.u.resize(intervals);
+        t.jacobian.resize(intervals);
         const auto& x = boost::math::quadrature::gauss_kronrod<Real, N>::abscissa();
-        const Real half_pi = Real(0.5) * kPi<Real>;
-        for (std::size_t i = 0; i < x.size(); ++i) {
-            for (std::size_t side = 0; side < 2; ++side) {
-                const Real node = half_pi + (side == 0 ? Real(1) : Real(-1)) * half_pi * x[i];
-                const Real s = std::sin(Real(0.5) * node);
-                t.u[i][side] = s * s;
-                t.jacobian[i][side] = Real(0.5) * std::sin(node);
+        for (unsigned level = 0; level <= kTabulatedLevels; ++level) {
+            const std::size_t count = std::size_t{1} << level;
+            const Real width = kPi<Real> / Real(count);
+            for (std::size_t k = 0; k < count; ++k) {
+                const std::size_t slot = count - 1 + k;
+                const Real mean = width * (Real(k) + Real(0.5));
+                for (std::size_t i = 0; i < x.size(); ++i) {
+                    for (std::size_t side = 0; side < 2; ++side) {
+                        const Real node = mean + (side == 0 ? Real(1) : Real(-1)) * Real(0.5) * width * x[i];
+                        const Real sh = std::sin(Real(0.5) * node);
+                        t.u[slot][i][side] = sh * sh;
+                        t.jacobian[slot][i][side] = Real(0.5) * std::sin(node);
+                    }
+                }
             }
         }
         return t;
@@ -128,6 +148,8 @@ template <class Real, unsigned N, class F>
 Quad<Real> integrate_piece(const F& f, Real a, Real b, Real abs_tol, std::uint32_t& evals) {
     struct Interval {
         Real lo, hi, value, error;
+        unsigned level;
+        std::size_t index;  // position among the 2^level dyadic intervals of [0, pi]
     };
     const Real width_r = b - a;
     const auto g = [&](Real t) {
@@ -135,26 +157,26 @@ Quad<Real> integrate_piece(const F& f, Real a, Real b, Real abs_tol, std::uint32
         const Real s = std::sin(Real(0.5) * t);
         return f(a + width_r * s * s) * Real(0.5) * width_r * std::sin(t);
     };
+    const auto& tab = substitution_table<Real, N>();
     std::array<Interval, kMaxIntervals> iv;  // filled as it grows: no zeroing of 400 slots
     std::size_t n = 0;
-    const auto eval = [&](Real lo, Real hi) {
+    const auto eval = [&](Real lo, Real hi, unsigned level, std::size_t index) {
         Real err = 0;
+        if (level <= kTabulatedLevels) {
+            const std::size_t slot = (std::size_t{1} << level) - 1 + index;
+            const Real v = combine_rule<Real, N>(
+                [&](std::size_t i, Real sign) {
+                    ++evals;
+                    const std::size_t side = sign < 0 ? 1 : 0;
+                    return f(a + width_r * tab.u[slot][i][side]) * width_r * tab.jacobian[slot][i][side];
+                },
+                Real(0.5) * (hi - lo), &err);
+            return Interval{lo, hi, v, err, level, index};
+        }
         const Real v = gauss_kronrod_rule<Real, N>(g, lo, hi, &err);
-        return Interval{lo, hi, v, err};
+        return Interval{lo, hi, v, err, level, index};
     };
-    {
-        const auto& tab = substitution_table<Real, N>();
-        const Real half_pi = Real(0.5) * kPi<Real>;
-        Real err = 0;
-        const Real v = combine_rule<Real, N>(
-            [&](std::size_t i, Real sign) {
-                ++evals;
-                const std::size_t side = sign < 0 ? 1 : 0;
-                return f(a + width_r * tab.u[i][side]) * width_r * tab.jacobian[i][side];
-            },
-            half_pi, &err);
-        iv[n++] = Interval{Real(0), kPi<Real>, v, err};
-    }
+    iv[n++] = eval(Real(0), kPi<Real>, 0, 0);
     Quad<Real> out;
     for (;;) {
         Real total_err = 0;
@@ -170,8 +192,10 @@ Quad<Real> integrate_piece(const F& f, Real a, Real b, Real abs_tol, std::uint32
             break;
         }
         const Real mid = iv[worst].lo + Real(0.5) * width;
-        const Interval left = eval(iv[worst].lo, mid);
-        const Interval right = eval(mid, iv[worst].hi);
+        const unsigned level = iv[worst].level + 1;
+        const std::size_t index = 2 * iv[worst].index;
+        const Interval left = eval(iv[worst].lo, mid, level, index);
+        const Interval right = eval(mid, iv[worst].hi, level, index + 1);
         iv[worst] = left;
         iv[n++] = right;
     }
