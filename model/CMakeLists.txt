@@ -1,5 +1,5 @@
-# lidar::model - capture efficiency and the range-binned signal: pure computation, no I/O,
-# no threads.
+# lidar::model - capture efficiency, range-binned signal, focus estimation and
+# misalignment detection: pure computation, no I/O, no threads.
 add_library(lidar_model
   src/parameters.cpp
   src/design.cpp
@@ -8,6 +8,9 @@ add_library(lidar_model
   src/monte_carlo.cpp
   src/atmosphere.cpp
   src/signal.cpp
+  src/focus.cpp
+  src/plan.cpp
+  src/monitor.cpp
 )
 add_library(lidar::model ALIAS lidar_model)
 target_include_directories(lidar_model PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)

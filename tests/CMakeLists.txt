@@ -13,6 +13,9 @@ add_executable(model_tests
   model/atmosphere_test.cpp
   model/signal_test.cpp
   model/gate_kernel_test.cpp
+  model/focus_test.cpp
+  model/plan_test.cpp
+  model/monitor_test.cpp
 )
 # geometry_test reaches the model's private geometry header (templated plane geometry).
 target_include_directories(model_tests PRIVATE ${PROJECT_SOURCE_DIR}/model/src)
@@ -22,3 +25,10 @@ gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(tools)
 
+# The focus estimator's acceptance on seeded simulations (docs/CALIBRATION.md): a program
+# that prints its tables and fails when a criterion does not hold.
+add_executable(focus_validation validation/focus_validation.cpp)
+target_link_libraries(focus_validation PRIVATE lidar::model)
+lidar_set_warnings(focus_validation)
+add_test(NAME focus.validation COMMAND focus_validation)
+set_tests_properties(focus.validation PROPERTIES LABELS validation TIMEOUT 1200)

@@ -1,0 +1,91 @@
+// The focus estimator's forward model and its Fisher information. Private to
+// lidar::model; used by focus.cpp (the fit) and plan.cpp (experiment design).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "gate_kernel.hpp"
+#include "lidar/model/focus.hpp"
+
+namespace lidar::model::detail {
+
+/// H_i(q): the aligned receiver's capture efficiency averaged over each bin's gate kernel
+/// with the 1/z^2 weight, for the bins listed at construction.
+class ShapeModel {
+public:
+    ShapeModel(const FocusInstrument& instrument, double bin_width_m, double first_bin_range_m,
+               std::vector<std::size_t> bins);
+
+    enum class Rule : std::uint8_t {
+        centroid,  ///< eta at the kernel's 1/z^2-weighted centroid: one evaluation, for scans
+        gate,      ///< the gate average to the tolerance: the centroid value where the second
+                   ///< difference of neighbouring bins shows that it is accurate enough, the
+                   ///< adaptive gate integral elsewhere
+    };
+
+    /// Fills h (one value per listed bin). Returns false when q is outside the model's
+    /// range (|q| >= f/2). Adds the capture-efficiency evaluations to `evaluations`.
+    bool shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
+               std::uint64_t& evaluations) const;
+
+    [[nodiscard]] const std::vector<std::size_t>& bins() const noexcept { return bins_; }
+    [[nodiscard]] double max_abs_q_m() const noexcept;
+
+private:
+    FocusInstrument instrument_;
+    std::vector<std::size_t> bins_;
+    std::vector<GateKernel> kernels_;
+    std::vector<double> inverse_square_mass_;  // integral of K/z^2 per bin
+    std::vector<double> node_;                 // integral of K/z / integral of K/z^2
+    double bin_width_m_;
+    double pulse_length_m_;
+};
+
+/// The aligned full-capture interval [z_lo, z_hi] (z_hi may be +infinity) of a coaxial
+/// scene, in closed form: the convex, piecewise-linear condition in 1/z of docs/MODEL.md.
+/// Returns false when eta never reaches 1. Ignores the acceptance cone.
+bool aligned_full_capture_interval(const Scene& scene, double& z_lo, double& z_hi);
+
+/// The detector response of one profile: lambda = phi(mu) with mu the true counts.
+struct Response {
+    double dead_time_c = 0.0;  ///< photon counting: tau/(shots dt); 0 for analog
+    [[nodiscard]] double phi(double mu) const noexcept { return mu / (1.0 + dead_time_c * mu); }
+    [[nodiscard]] double phi_prime(double mu) const noexcept {
+        const double d = 1.0 + dead_time_c * mu;
+        return 1.0 / (d * d);
+    }
+};
+
+/// Inputs of the effective Fisher information of s0 for K profiles over J bins (row
+/// major, k * J + j): model mu = a_k H G_j + b_k, derivative of H with respect to s0.
+struct FisherInputs {
+    std::size_t profiles = 0;
+    std::size_t bins = 0;
+    std::span<const double> h;        // H_kj
+    std::span<const double> dh_ds;    // dH_kj/ds0 (per micrometre)
+    std::span<const double> g;        // G_j
+    std::span<const double> a;        // a_k
+    std::span<const double> b;        // b_k
+    std::span<const double> variance; // of the recorded value per (k, j); empty: Poisson (lambda)
+    std::span<const unsigned char> use;  // 1 where (k, j) enters; empty: all
+    std::span<const Response> response;
+};
+
+/// Information of s0 (per micrometre^2) with every G_j and a_k (k >= 1) eliminated.
+/// Returns 0 when s0 is not identifiable.
+[[nodiscard]] double effective_information_s0(const FisherInputs& in);
+
+/// The same elimination for s0 and one more global parameter c whose derivative of mu is
+/// `dmu_dc` (K x J): the 2 x 2 information matrix {I_ss, I_sc, I_cc} with every G_j and
+/// a_k eliminated.
+struct Information2 {
+    double ss = 0.0;
+    double sc = 0.0;
+    double cc = 0.0;
+};
+[[nodiscard]] Information2 effective_information(const FisherInputs& in, std::span<const double> dmu_dc);
+
+}  // namespace lidar::model::detail
