@@ -3,11 +3,7 @@
 // tool only formats what the library computed, which also shows that the output
 // round-trips; comparisons with the paper's printed Table 1 use the tolerances that
 // docs/MODEL.md states and justifies.
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <array>
 #include <cmath>
@@ -28,72 +24,18 @@
 #include "lidar/model/efficiency.hpp"
 #include "lidar/model/paper_table.hpp"
 #include "lidar/model/parameters.hpp"
+#include "tool_run.hpp"
 
 namespace {
 
 namespace lm = lidar::model;
 
+using lidar::tools_test::lines_of;
+using lidar::tools_test::run_tool;
+using lidar::tools_test::ToolRun;
+
 // ---------------------------------------------------------------------------------------
-// Running the tool
-
-struct ToolRun {
-    int status = -1;  // exit status; -1 when killed by a signal
-    std::string out;
-    std::string err;
-};
-
-std::string slurp(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::ostringstream s;
-    s << in.rdbuf();
-    return s.str();
-}
-
-// Runs lidar-model with stdout and stderr sent to files (no pipes to drain, no deadlock).
-ToolRun run_tool(const std::vector<std::string>& args) {
-    static int counter = 0;
-    const std::string base = ::testing::TempDir() + "lidar_model_cli_" +
-                             std::to_string(::getpid()) + "_" + std::to_string(counter++);
-    const std::string out_path = base + ".out";
-    const std::string err_path = base + ".err";
-
-    std::vector<std::string> argv_storage{LIDAR_MODEL_EXE};
-    argv_storage.insert(argv_storage.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (auto& a : argv_storage) argv.push_back(a.data());
-    argv.push_back(nullptr);
-
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                     0600);
-    posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                     0600);
-    pid_t pid = 0;
-    const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    ToolRun r;
-    if (rc != 0) {
-        ADD_FAILURE() << "cannot start " << argv[0] << ": error " << rc;
-        return r;
-    }
-    int wstatus = 0;
-    while (::waitpid(pid, &wstatus, 0) < 0) {
-    }
-    r.status = WIFEXITED(wstatus) ? WEXITSTATUS(wstatus) : -1;
-    r.out = slurp(out_path);
-    r.err = slurp(err_path);
-    std::remove(out_path.c_str());
-    std::remove(err_path.c_str());
-    return r;
-}
-
-std::vector<std::string> lines_of(const std::string& text) {
-    std::vector<std::string> lines;
-    std::istringstream in(text);
-    for (std::string line; std::getline(in, line);) lines.push_back(line);
-    return lines;
-}
+// Parsing what the tool prints
 
 std::vector<std::string> split(const std::string& line, char sep) {
     std::vector<std::string> fields;

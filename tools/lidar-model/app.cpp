@@ -7,14 +7,16 @@
 
 #include "cli.hpp"
 #include "commands.hpp"
+#include "lidar/model/focus.hpp"
 #include "lidar/model/parameters.hpp"
 
 namespace lidar::cli {
 namespace {
 
 // The list of commands, in the order --help shows them.
-std::array<const Command*, 3> commands() {
-    return {&table1_command(), &design_command(), &efficiency_command()};
+std::array<const Command*, 6> commands() {
+    return {&table1_command(),   &design_command(),    &efficiency_command(),
+            &simulate_command(), &calibrate_command(), &plan_command()};
 }
 
 const Command* find_command(std::string_view name) {
@@ -54,10 +56,23 @@ void print_wrapped(std::string_view text, std::FILE* out) {
     std::fputc('\n', out);
 }
 
+// "PREFIX synopsis", its continuation lines indented to where the command's arguments
+// start, so that a long synopsis reads as one block.
+void print_synopsis(std::string_view prefix, const Command& command, std::FILE* out) {
+    const std::string indent(prefix.size() + command.name.size() + 1, ' ');
+    std::string text(prefix);
+    for (const char c : command.synopsis) {
+        text += c;
+        if (c == '\n') text += indent;
+    }
+    text += '\n';
+    std::fputs(text.c_str(), out);
+}
+
 void print_command_help(const Command& command, std::FILE* out) {
-    std::fprintf(out, "Usage: lidar-model %.*s\n\n%.*s\n\nOptions:\n",
-                 static_cast<int>(command.synopsis.size()), command.synopsis.data(),
-                 static_cast<int>(command.description.size()), command.description.data());
+    print_synopsis("Usage: lidar-model ", command, out);
+    std::fprintf(out, "\n%.*s\n\nOptions:\n", static_cast<int>(command.description.size()),
+                 command.description.data());
     for (const OptionSpec& o : command.options) {
         std::string left = "  " + std::string(o.name);
         if (!o.value_name.empty()) left += " " + std::string(o.value_name);
@@ -80,14 +95,14 @@ void print_command_help(const Command& command, std::FILE* out) {
 void print_help(std::FILE* out) {
     std::fputs(
         "lidar-model: the capture-efficiency model of a fiber-coupled lidar receiver\n"
-        "(Jenness, Lysak, Philbrick, Appl. Opt. 36, 1997). SI units throughout: metres,\n"
-        "radians; efficiencies and A_n are dimensionless.\n\n"
+        "(Jenness, Lysak, Philbrick, Appl. Opt. 36, 1997), and the focus calibration built on\n"
+        "it: simulated range-binned profiles, the fit of the infinity focus, the design of a\n"
+        "focus scan. SI units throughout (metres, radians, seconds, joules, hertz) except\n"
+        "stage positions, in micrometres (options ending in -um); efficiencies and A_n are\n"
+        "dimensionless.\n\n"
         "Usage:\n",
         out);
-    for (const Command* c : commands()) {
-        std::fprintf(out, "  lidar-model %.*s\n", static_cast<int>(c->synopsis.size()),
-                     c->synopsis.data());
-    }
+    for (const Command* c : commands()) print_synopsis("  lidar-model ", *c, out);
     std::fputs(
         "  lidar-model help [COMMAND]      (also --help, and COMMAND --help)\n\n"
         "Exit status: 0 on success; 2 for a bad command line or a value out of range, with\n"
@@ -102,7 +117,7 @@ void print_help(std::FILE* out) {
 // The option that set a model parameter: the model names parameters by the paper's symbols
 // (ParameterError::parameter()), the command line by shorter spellings.
 std::string option_for(std::string_view parameter, const Command& command) {
-    static constexpr std::array<std::pair<std::string_view, std::string_view>, 11> kSpelling{{
+    static constexpr std::array<std::pair<std::string_view, std::string_view>, 14> kSpelling{{
         {"D", "--D"},
         {"f", "--f"},
         {"D_o", "--Do"},
@@ -114,6 +129,9 @@ std::string option_for(std::string_view parameter, const Command& command) {
         {"tolerance", "--tol"},
         {"q", "--q"},
         {"beam_points*mirror_points", "--mirror-points"},  // the ray-count limit
+        {"plan.q_min_m", "--q-min"},
+        {"plan.q_max_m", "--q-max"},
+        {"plan.q_step_m", "--q-step"},
     }};
     const auto declared = [&](std::string_view option) {
         return std::any_of(command.options.begin(), command.options.end(),
@@ -163,7 +181,8 @@ int dispatch(std::span<const std::string_view> args, std::FILE* out, const Comma
     command = find_command(name);
     if (command == nullptr) {
         throw UsageError(std::string(name),
-                         "unknown command; expected table1, design, efficiency or help");
+                         "unknown command; expected table1, design, efficiency, simulate, "
+                         "calibrate, plan or help");
     }
     const auto rest = args.subspan(1);
     if (std::any_of(rest.begin(), rest.end(), is_help)) {
@@ -194,6 +213,13 @@ int run(std::span<const std::string_view> args, std::FILE* out, std::FILE* err) 
             command != nullptr ? option_for(e.parameter(), *command) : e.parameter();
         print_error(err, subject, e.what());
         return kExitUsage;
+    } catch (const model::FocusInputError& e) {
+        // The commands check their input up front; this names the command, not an option.
+        print_error(err, command != nullptr ? command->name : "", e.what());
+        return kExitUsage;
+    } catch (const FileError& e) {
+        print_error(err, e.subject(), e.what());
+        return kExitFailure;
     } catch (const std::exception& e) {
         print_error(err, "internal error", e.what());
         return kExitFailure;

@@ -22,6 +22,9 @@ bool is_option_like(std::string_view arg) {
 UsageError::UsageError(std::string subject, const std::string& message)
     : std::runtime_error(message), subject_(std::move(subject)) {}
 
+FileError::FileError(std::string subject, const std::string& message)
+    : std::runtime_error(message), subject_(std::move(subject)) {}
+
 ParsedOptions::ParsedOptions(std::span<const std::string_view> args,
                              std::span<const OptionSpec> specs)
     : specs_(specs) {
@@ -178,31 +181,33 @@ std::vector<double> parse_range(std::string_view option, std::string_view text) 
     return z;
 }
 
-std::vector<double> parse_list(std::string_view option, std::string_view text) {
-    std::vector<double> z;
+}  // namespace
+
+std::vector<double> parse_number_list(std::string_view option, std::string_view text,
+                                      std::string_view noun, std::size_t max_items) {
+    std::vector<double> values;
     std::size_t begin = 0;
     while (true) {
         const auto comma = text.find(',', begin);
         const std::string_view item = text.substr(begin, comma - begin);
         if (item.empty()) {
-            throw UsageError(std::string(option), "empty altitude in the list " + quoted(text));
+            throw UsageError(std::string(option),
+                             "empty " + std::string(noun) + " in the list " + quoted(text));
         }
-        z.push_back(parse_number(option, item));
+        if (values.size() == max_items) {
+            throw UsageError(std::string(option), "more than " + std::to_string(max_items) + " " +
+                                                      std::string(noun) + "s");
+        }
+        values.push_back(parse_number(option, item));
         if (comma == std::string_view::npos) break;
         begin = comma + 1;
     }
-    if (z.size() > kMaxAltitudes) {
-        throw UsageError(std::string(option),
-                         "more than " + std::to_string(kMaxAltitudes) + " altitudes");
-    }
-    return z;
+    return values;
 }
-
-}  // namespace
 
 std::vector<double> parse_altitudes(std::string_view option, std::string_view text) {
     if (text.find(':') != std::string_view::npos) return parse_range(option, text);
-    return parse_list(option, text);
+    return parse_number_list(option, text, "altitude", kMaxAltitudes);
 }
 
 }  // namespace lidar::cli

@@ -1,4 +1,4 @@
-// Command-line parsing for lidar-model: options, numbers and altitude lists.
+// Command-line parsing for lidar-model: options, numbers, number lists and altitude lists.
 //
 // Errors: every function here reports bad input by throwing UsageError, which names the
 // option at fault; app.cpp prints it as one line on stderr and exits with status 2.
@@ -24,6 +24,18 @@ namespace lidar::cli {
 class UsageError : public std::runtime_error {
   public:
     UsageError(std::string subject, const std::string& message);
+    [[nodiscard]] const std::string& subject() const noexcept { return subject_; }
+
+  private:
+    std::string subject_;
+};
+
+/// A file that a command reads or writes failed for a reason that is not the command
+/// line's (a full disk, an I/O error). subject() is the option that named the file; app.cpp
+/// prints it like a UsageError but exits with status 1.
+class FileError : public std::runtime_error {
+  public:
+    FileError(std::string subject, const std::string& message);
     [[nodiscard]] const std::string& subject() const noexcept { return subject_; }
 
   private:
@@ -81,6 +93,11 @@ class ParsedOptions {
 /// A non-negative whole number: digits, or a double that is an exact integer <= 2^53
 /// (so that "1e5" works).
 [[nodiscard]] std::uint64_t parse_count(std::string_view option, std::string_view text);
+
+/// Numbers from "X1,X2,...", each parsed by parse_number; `noun` names one item in the
+/// messages ("empty position in the list '1,,2'"). At most `max_items`.
+[[nodiscard]] std::vector<double> parse_number_list(std::string_view option, std::string_view text,
+                                                    std::string_view noun, std::size_t max_items);
 
 /// The most altitudes one command line may ask for.
 inline constexpr std::size_t kMaxAltitudes = 10'000'000;

@@ -15,7 +15,8 @@ namespace lidar::cli {
 
 struct Command {
     std::string_view name;
-    std::string_view synopsis;     ///< the usage line after "lidar-model "
+    std::string_view synopsis;     ///< the usage after "lidar-model "; '\n' continues it on a
+                                   ///< line indented under the command's arguments
     std::string_view description;  ///< what it prints, for --help
     std::span<const OptionSpec> options;
     void (*run)(const ParsedOptions& options, std::FILE* out);
@@ -24,5 +25,8 @@ struct Command {
 [[nodiscard]] const Command& table1_command();
 [[nodiscard]] const Command& design_command();
 [[nodiscard]] const Command& efficiency_command();
+[[nodiscard]] const Command& simulate_command();
+[[nodiscard]] const Command& calibrate_command();
+[[nodiscard]] const Command& plan_command();
 
 }  // namespace lidar::cli

@@ -9,30 +9,19 @@
 #include "commands.hpp"
 #include "lidar/model/monte_carlo.hpp"
 #include "records.hpp"
+#include "scene_options.hpp"
 
 namespace lidar::cli {
 namespace {
 
-constexpr std::array kOptions{
-    OptionSpec{"--D", "M", "mirror (equivalent lens) diameter D, m", "0.40"},
-    OptionSpec{"--f", "M", "focal length f, m", "1.00"},
-    OptionSpec{"--Do", "M", "central obstruction diameter D_o, m (0: none)", "0.05"},
-    OptionSpec{"--Dt", "M", "beam diameter D_t where it leaves the receiver, m", "0.05"},
-    OptionSpec{"--theta", "RAD", "full beam divergence theta, rad", "0.09e-3"},
-    OptionSpec{"--df", "M", "fiber core diameter d_f, m", "1e-3"},
-    OptionSpec{"--na", "X", "fiber numerical aperture A_n (dimensionless)", "0.2"},
+// The fiber's axial offset: the one optics option that simulate and plan take from the
+// stage positions instead.
+constexpr std::array kQOption{
     OptionSpec{"--q", "M", "fiber face offset from the infinity focus, m (> 0: beyond it)",
                "2.24e-3"},
-    OptionSpec{"--fiber-dx", "M", "fiber decentre in x, m", "0"},
-    OptionSpec{"--fiber-dy", "M", "fiber decentre in y, m", "0"},
-    OptionSpec{"--tilt-x", "RAD", "beam pointing tilt in x, rad", "0"},
-    OptionSpec{"--tilt-y", "RAD", "beam pointing tilt in y, rad", "0"},
-    OptionSpec{"--offset-x", "M", "beam lateral offset in x (biaxial), m", "0"},
-    OptionSpec{"--offset-y", "M", "beam lateral offset in y (biaxial), m", "0"},
-    OptionSpec{"--profile", "gaussian|tophat",
-               "beam profile; for gaussian D_t + theta z is the 1/e^2 diameter", "gaussian"},
-    OptionSpec{"--truncation", "K",
-               "gaussian only: profile cut at K times the 1/e^2 radius (dimensionless)", "1"},
+};
+
+constexpr std::array kMethodOptions{
     OptionSpec{"--z", "LIST|START:STOP:STEP",
                "altitudes, m: Z1,Z2,... or a grid START + i*STEP up to STOP (included when on "
                "the grid; the default is 4096 bins of 3.75 m)",
@@ -53,6 +42,9 @@ constexpr std::array kOptions{
                "csv"},
     OptionSpec{"--help", "", "print this help and exit", ""},
 };
+
+constexpr auto kOptions = join_options(kOpticsOptions, kQOption, kMisalignmentOptions,
+                                       kBeamProfileOptions, kMethodOptions);
 
 constexpr std::string_view kDescription =
     "Capture efficiency eta(z) of one scene and the relative signal strength\n"
@@ -85,27 +77,10 @@ Method method_of(const ParsedOptions& options) {
     return method;
 }
 
+// The optics options with --q; parsed in the order of the table.
 model::Scene scene_of(const ParsedOptions& options) {
-    const bool gaussian = options.choice("--profile", {"gaussian", "tophat"}) == "gaussian";
-    if (!gaussian && options.given("--truncation")) {
-        throw UsageError("--truncation", "applies only to --profile gaussian");
-    }
-    const model::Receiver receiver(options.number("--D"), options.number("--f"),
-                                   options.number("--Do"));
-    const model::Fiber fiber(options.number("--df"), options.number("--na"));
-    const model::Beam beam(options.number("--Dt"), options.number("--theta"),
-                           gaussian ? model::BeamProfile::gaussian : model::BeamProfile::top_hat,
-                           options.number("--truncation"));
-    const model::Alignment alignment(model::AlignmentValues{
-        .q_m = options.number("--q"),
-        .fiber_dx_m = options.number("--fiber-dx"),
-        .fiber_dy_m = options.number("--fiber-dy"),
-        .tilt_x_rad = options.number("--tilt-x"),
-        .tilt_y_rad = options.number("--tilt-y"),
-        .offset_x_m = options.number("--offset-x"),
-        .offset_y_m = options.number("--offset-y"),
-    });
-    return model::Scene(receiver, fiber, beam, alignment);
+    const Optics optics = optics_of(options);
+    return optics.scene(alignment_of(options, options.number("--q")));
 }
 
 std::vector<std::string_view> keys_of(Method method, bool details) {

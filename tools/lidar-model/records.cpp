@@ -11,24 +11,6 @@ namespace {
 
 constexpr std::size_t kFlushBytes = 1 << 16;
 
-// JSON strings: the tool only writes identifiers, but escape what JSON requires anyway.
-void append_json_string(std::string& out, std::string_view s) {
-    out += '"';
-    for (const char c : s) {
-        if (c == '"' || c == '\\') {
-            out += '\\';
-            out += c;
-        } else if (static_cast<unsigned char>(c) < 0x20) {
-            std::array<char, 8> esc{};
-            std::snprintf(esc.data(), esc.size(), "\\u%04x", static_cast<unsigned>(c));
-            out += esc.data();
-        } else {
-            out += c;
-        }
-    }
-    out += '"';
-}
-
 struct CellText {
     Format format;
     std::string operator()(std::monostate /*missing*/) const {
@@ -50,6 +32,24 @@ struct CellText {
 
 }  // namespace
 
+// JSON strings: the tool mostly writes identifiers, but escape what JSON requires anyway.
+void append_json_string(std::string& out, std::string_view s) {
+    out += '"';
+    for (const char c : s) {
+        if (c == '"' || c == '\\') {
+            out += '\\';
+            out += c;
+        } else if (static_cast<unsigned char>(c) < 0x20) {
+            std::array<char, 8> esc{};
+            std::snprintf(esc.data(), esc.size(), "\\u%04x", static_cast<unsigned>(c));
+            out += esc.data();
+        } else {
+            out += c;
+        }
+    }
+    out += '"';
+}
+
 Format format_from_name(std::string_view name) {
     if (name == "csv") return Format::csv;
     if (name == "json") return Format::json;
@@ -68,6 +68,19 @@ std::string rounded(double value) {
     std::array<char, 32> buf{};
     std::snprintf(buf.data(), buf.size(), "%.6g", value);
     return buf.data();
+}
+
+void write_key_values(std::FILE* out, std::span<const std::pair<std::string, std::string>> lines) {
+    std::size_t width = 0;
+    for (const auto& line : lines) width = std::max(width, line.first.size());
+    std::string text;
+    for (const auto& [key, value] : lines) {
+        text += key;
+        text.append(width - key.size() + 2, ' ');
+        text += value;
+        text += '\n';
+    }
+    std::fwrite(text.data(), 1, text.size(), out);
 }
 
 RecordWriter::RecordWriter(std::FILE* out, Format format, std::vector<std::string_view> keys)

@@ -12,6 +12,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -30,6 +31,12 @@ using Cell = std::variant<std::monostate, double, std::uint64_t, bool, std::stri
 [[nodiscard]] std::string round_trip(double value);
 /// Six significant digits, for people ("240.812").
 [[nodiscard]] std::string rounded(double value);
+/// Appends s to out as a JSON string: quoted, with '"', '\\' and control characters escaped.
+void append_json_string(std::string& out, std::string_view s);
+
+/// Writes "key value" lines for people: the values start in one column, after the longest
+/// key and two spaces. Never throws; the stream's error state reports failures.
+void write_key_values(std::FILE* out, std::span<const std::pair<std::string, std::string>> lines);
 
 /// Writes records to a C stream. CSV and JSON go out as they come (buffered), text is
 /// held until finish() because its columns are aligned over all rows. The CSV header goes

@@ -1,0 +1,244 @@
+// lidar-model calibrate: the infinity focus s0 from a profiles file (profiles_file.hpp),
+// with its uncertainty and verdict, and the stage positions of the operating points.
+#include <array>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "commands.hpp"
+#include "file_io.hpp"
+#include "json_writer.hpp"
+#include "lidar/model/focus.hpp"
+#include "lidar/model/plan.hpp"
+#include "profiles_file.hpp"
+#include "records.hpp"
+
+namespace lidar::cli {
+namespace {
+
+constexpr std::array kOptions{
+    OptionSpec{"--profiles", "FILE", "profiles file, as simulate writes it; - for standard input",
+               "", true},
+    OptionSpec{"--format", "json|text",
+               "output format: one JSON object (full precision), or aligned key value lines "
+               "rounded to 6 digits",
+               "json"},
+    OptionSpec{"--q", "M", "also the stage position for this fiber offset q, m", ""},
+    OptionSpec{"--window-min", "M", "dynamic-range target: lowest altitude of the window, m",
+               "100"},
+    OptionSpec{"--window-max", "M", "dynamic-range target: highest altitude of the window, m",
+               "5000"},
+    OptionSpec{"--max-dynamic-range", "X",
+               "dynamic-range target: largest max S / min S over the window, S = eta (1000 m / "
+               "z)^2 (dimensionless)",
+               "1000"},
+    OptionSpec{"--help", "", "print this help and exit", ""},
+};
+
+constexpr std::string_view kDescription =
+    "Fits the stage coordinate s0 of the infinity focus to the profiles of a profiles file\n"
+    "(lidar::model::fit_focus, default options), reading only its \"instrument\" and\n"
+    "\"profiles\" (never \"truth\"), then gives the operating point of each target: infinity\n"
+    "(q = 0), max-capture (the exact maximum-capture q, Eq. 21 beside it), dynamic-range (the\n"
+    "largest q up to max-capture whose signal dynamic range over the window stays within\n"
+    "the limit) and, with --q, that q; stage position s = s0 + sign q 1e6 um. A target\n"
+    "without a solution is reported with the reason instead of its values.\n"
+    "JSON keys: s0_um, sigma_um (1 sigma), crb_sigma_um, chi2, dof, chi2_dof, p_value,\n"
+    "verdict (ok, saturated, not_constrained, too_noisy, model_mismatch: use s0 only when\n"
+    "ok), reason (null when ok), fit_bins, profiles [{stage_position_um, q_m, scale,\n"
+    "background, background_sigma, saturated_bins}], targets {NAME: {q_m,\n"
+    "stage_position_um, full_capture_m, and paper_q_m or dynamic_range} or {error}}.";
+
+struct Target {
+    std::string_view name;
+    model::TargetRequest request;
+    std::optional<model::OperatingPoint> point;
+    std::string error;  // why there is no point
+};
+
+std::vector<Target> targets_of(const model::FocusInstrument& instrument, double s0_um,
+                               const model::TargetRequest& base, bool with_q) {
+    std::vector<Target> targets;
+    for (const model::TargetMode mode :
+         {model::TargetMode::infinity, model::TargetMode::max_capture,
+          model::TargetMode::dynamic_range, model::TargetMode::given_q}) {
+        if (mode == model::TargetMode::given_q && !with_q) continue;
+        Target t{model::to_string(mode), base, std::nullopt, {}};
+        t.request.mode = mode;
+        // No solution for this receiver (or a window or q that does not suit it) leaves
+        // this target out, not the others.
+        try {
+            t.point = model::operating_point(instrument.optics, s0_um, instrument.sign, t.request);
+        } catch (const model::ParameterError& e) {
+            t.error = e.what();
+        } catch (const model::FocusInputError& e) {
+            t.error = e.what();
+        }
+        targets.push_back(std::move(t));
+    }
+    return targets;
+}
+
+Cell optional_cell(const std::optional<double>& v) {
+    return v ? Cell{*v} : Cell{};
+}
+
+Cell reason_cell(const model::FocusFit& fit) {
+    return fit.reason.empty() ? Cell{} : Cell{std::string_view(fit.reason)};
+}
+
+void write_json(std::FILE* out, const model::FocusFit& fit, const std::vector<Target>& targets) {
+    JsonWriter json;
+    json.begin_object()
+        .field("s0_um", fit.s0_um)
+        .field("sigma_um", fit.sigma_um)
+        .field("crb_sigma_um", fit.crb_sigma_um)
+        .field("chi2", fit.chi2)
+        .field("dof", fit.dof)
+        .field("chi2_dof", fit.chi2_dof)
+        .field("p_value", fit.p_value)
+        .field("verdict", model::to_string(fit.verdict))
+        .field("reason", reason_cell(fit))
+        .field("fit_bins", std::uint64_t{fit.fit_bins});
+    json.key("profiles").begin_array();
+    for (const model::FocusProfileFit& p : fit.profiles) {
+        json.begin_object()
+            .field("stage_position_um", p.stage_position_um)
+            .field("q_m", p.q_m)
+            .field("scale", p.scale)
+            .field("background", p.background)
+            .field("background_sigma", p.background_sigma)
+            .field("saturated_bins", std::uint64_t{p.saturated_bins})
+            .end_object();
+    }
+    json.end_array();
+    json.key("targets").begin_object();
+    for (const Target& t : targets) {
+        json.key(t.name).begin_object();
+        if (!t.point) {
+            json.field("error", std::string_view(t.error));
+        } else {
+            json.field("q_m", t.point->q_m)
+                .field("stage_position_um", t.point->stage_position_um)
+                .field("full_capture_m", optional_cell(t.point->full_capture_m));
+            if (t.request.mode == model::TargetMode::max_capture) {
+                json.field("paper_q_m", optional_cell(t.point->paper_q_m));
+            }
+            if (t.request.mode == model::TargetMode::dynamic_range) {
+                json.field("dynamic_range", optional_cell(t.point->dynamic_range));
+            }
+        }
+        json.end_object();
+    }
+    json.end_object().end_object();
+    const std::string text = json.text() + "\n";
+    std::fwrite(text.data(), 1, text.size(), out);
+}
+
+std::string text_of(const std::optional<double>& v) {
+    return v ? rounded(*v) : "-";
+}
+
+void write_text(std::FILE* out, const model::FocusFit& fit, const std::vector<Target>& targets) {
+    std::vector<std::pair<std::string, std::string>> lines{
+        {"s0_um", rounded(fit.s0_um)},
+        {"sigma_um", rounded(fit.sigma_um)},
+        {"crb_sigma_um", rounded(fit.crb_sigma_um)},
+        {"chi2", rounded(fit.chi2)},
+        {"dof", rounded(fit.dof)},
+        {"chi2_dof", rounded(fit.chi2_dof)},
+        {"p_value", rounded(fit.p_value)},
+        {"verdict", std::string(model::to_string(fit.verdict))},
+        {"reason", fit.reason.empty() ? "-" : fit.reason},
+        {"fit_bins", std::to_string(fit.fit_bins)},
+    };
+    for (std::size_t k = 0; k < fit.profiles.size(); ++k) {
+        const model::FocusProfileFit& p = fit.profiles[k];
+        const std::string prefix = "profiles[" + std::to_string(k) + "].";
+        lines.insert(lines.end(), {{prefix + "stage_position_um", rounded(p.stage_position_um)},
+                                   {prefix + "q_m", rounded(p.q_m)},
+                                   {prefix + "scale", rounded(p.scale)},
+                                   {prefix + "background", rounded(p.background)},
+                                   {prefix + "background_sigma", rounded(p.background_sigma)},
+                                   {prefix + "saturated_bins", std::to_string(p.saturated_bins)}});
+    }
+    for (const Target& t : targets) {
+        const std::string prefix = "targets." + std::string(t.name) + ".";
+        if (!t.point) {
+            lines.emplace_back(prefix + "error", t.error);
+            continue;
+        }
+        lines.insert(lines.end(),
+                     {{prefix + "q_m", rounded(t.point->q_m)},
+                      {prefix + "stage_position_um", rounded(t.point->stage_position_um)},
+                      {prefix + "full_capture_m", text_of(t.point->full_capture_m)}});
+        if (t.request.mode == model::TargetMode::max_capture) {
+            lines.emplace_back(prefix + "paper_q_m", text_of(t.point->paper_q_m));
+        }
+        if (t.request.mode == model::TargetMode::dynamic_range) {
+            lines.emplace_back(prefix + "dynamic_range", text_of(t.point->dynamic_range));
+        }
+    }
+    write_key_values(out, lines);
+}
+
+void run(const ParsedOptions& options, std::FILE* out) {
+    options.check_required();
+    const Format format = format_from_name(options.choice("--format", {"json", "text"}));
+    // The targets' options are checked before the file is read; whether they suit the
+    // receiver (a window above f, |q| < f/2) is the operating point's business.
+    model::TargetRequest request;
+    const bool with_q = options.given("--q");
+    if (with_q) request.q_m = options.number("--q");
+    request.window_min_m = options.number("--window-min");
+    request.window_max_m = options.number("--window-max");
+    request.max_dynamic_range = options.number("--max-dynamic-range");
+    if (!(request.window_min_m > 0.0)) throw UsageError("--window-min", "must be > 0 m");
+    if (!(request.window_max_m > request.window_min_m)) {
+        throw UsageError("--window-max", "must exceed --window-min");
+    }
+    if (!(request.max_dynamic_range > 1.0)) throw UsageError("--max-dynamic-range", "must be > 1");
+
+    const std::string path(options.text("--profiles"));
+    const std::string source = path == "-" ? "standard input" : "'" + path + "'";
+    const std::string text = read_whole_file("--profiles", path);
+    const auto bad_file = [&](const std::exception& e) {
+        return UsageError("--profiles", source + ": " + e.what());
+    };
+    const ProfileSet set = [&] {
+        try {
+            return read_profile_set(text);
+        } catch (const ProfilesFileError& e) {
+            throw bad_file(e);
+        }
+    }();
+    const model::FocusFit fit = [&] {
+        try {
+            return model::fit_focus(set.instrument, set.profiles);
+        } catch (const model::FocusInputError& e) {
+            throw bad_file(e);
+        } catch (const model::ParameterError& e) {
+            throw bad_file(e);
+        }
+    }();
+
+    const auto targets = targets_of(set.instrument, fit.s0_um, request, with_q);
+    if (format == Format::json) {
+        write_json(out, fit, targets);
+    } else {
+        write_text(out, fit, targets);
+    }
+}
+
+}  // namespace
+
+const Command& calibrate_command() {
+    static constexpr Command kCommand{"calibrate",
+                                      "calibrate --profiles FILE [--format json|text] [--q M]\n"
+                                      "[--window-min M --window-max M --max-dynamic-range X]",
+                                      kDescription, kOptions, run};
+    return kCommand;
+}
+
+}  // namespace lidar::cli
