@@ -14,19 +14,24 @@ namespace {
 using namespace lidar::model;
 
 const std::vector<double> kPositions{-500.0, 250.0, 1000.0, 1750.0, 2500.0};  // s0 = 0
+// plan_focus_scan's design for the reference scene and 200 000 shots (docs/CALIBRATION.md):
+// the extreme offsets blur the far field, so more bins need the exact model.
+const std::vector<double> kPlanPositions{-2000.0, -1500.0, 250.0, 1750.0, 4000.0};
 
-std::vector<Profile> reference_profiles(const SignalScene& scene) {
+std::vector<Profile> reference_profiles(const SignalScene& scene,
+                                        const std::vector<double>& positions) {
     std::vector<Profile> out;
-    for (std::size_t k = 0; k < kPositions.size(); ++k) {
-        const SignalScene sk = scene.with_q(kPositions[k] * 1e-6);
-        out.push_back(simulate_profile(sk, expected_profile(sk), 100 + k, kPositions[k]));
+    for (std::size_t k = 0; k < positions.size(); ++k) {
+        const SignalScene sk = scene.with_q(positions[k] * 1e-6);
+        out.push_back(simulate_profile(sk, expected_profile(sk), 100 + k, positions[k]));
     }
     return out;
 }
 
 void BM_FitFocus5x4096(benchmark::State& state) {
     const SignalScene scene = SignalScene::reference();
-    const auto profiles = reference_profiles(scene);
+    const auto profiles =
+        reference_profiles(scene, state.range(0) == 0 ? kPositions : kPlanPositions);
     const FocusInstrument inst = FocusInstrument::of(scene);
     FocusFit fit;
     for (auto _ : state) {
@@ -38,7 +43,7 @@ void BM_FitFocus5x4096(benchmark::State& state) {
     state.counters["objective_evaluations"] = static_cast<double>(fit.objective_evaluations);
     state.counters["eta_evaluations"] = static_cast<double>(fit.eta_evaluations);
 }
-BENCHMARK(BM_FitFocus5x4096)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FitFocus5x4096)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 void BM_ExpectedProfile4096(benchmark::State& state) {
     const SignalScene scene = SignalScene::reference().with_q(1e-3);

@@ -28,7 +28,8 @@ add_subdirectory(tools)
 # The focus estimator's acceptance on seeded simulations (docs/CALIBRATION.md): a program
 # that prints its tables and fails when a criterion does not hold.
 add_executable(focus_validation validation/focus_validation.cpp)
-target_link_libraries(focus_validation PRIVATE lidar::model)
+find_package(Threads REQUIRED)
+target_link_libraries(focus_validation PRIVATE lidar::model Threads::Threads)
 lidar_set_warnings(focus_validation)
 add_test(NAME focus.validation COMMAND focus_validation)
 set_tests_properties(focus.validation PROPERTIES LABELS validation TIMEOUT 1200)

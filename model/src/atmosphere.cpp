@@ -42,6 +42,7 @@
 #include <utility>
 
 #include "lidar/model/parameters.hpp"
+#include "validate.hpp"
 
 namespace lidar::model {
 namespace {
@@ -58,22 +59,8 @@ constexpr std::array<double, kLayers + 1> kBaseH = {0.0,     11000.0, 20000.0, 3
 constexpr std::array<double, kLayers> kLapse = {-6.5e-3, 0.0,     1.0e-3, 2.8e-3,
                                                 0.0,     -2.8e-3, -2.0e-3};
 
-std::string shortest(double value) {
-    std::array<char, 32> buf{};
-    const auto res = std::to_chars(buf.data(), buf.data() + buf.size(), value);
-    return std::string(buf.data(), res.ptr);
-}
-
-// lo <= value <= hi (open ends when asked), finite; otherwise ParameterError naming it.
-void require(const std::string& name, double value, double lo, double hi, bool open_lo = false,
-             bool open_hi = false) {
-    const bool ok = std::isfinite(value) && (open_lo ? value > lo : value >= lo) &&
-                    (open_hi ? value < hi : value <= hi);
-    if (ok) return;
-    throw ParameterError(name, value,
-                         std::string("finite and in ") + (open_lo ? "(" : "[") + shortest(lo) +
-                             ", " + shortest(hi) + (open_hi ? ")" : "]"));
-}
+using detail::require;
+using detail::shortest;
 
 struct LayerBase {
     double H;       // geopotential base, m

@@ -3,15 +3,14 @@
 #include "lidar/model/focus.hpp"
 
 #include <algorithm>
+#include <boost/math/special_functions/gamma.hpp>
 #include <cmath>
 #include <limits>
-#include <numeric>
-#include <string>
 #include <memory>
+#include <numeric>
 #include <optional>
+#include <string>
 #include <utility>
-
-#include <boost/math/special_functions/gamma.hpp>
 
 #include "focus_model.hpp"
 #include "lidar/model/design.hpp"
@@ -21,11 +20,16 @@ namespace lidar::model {
 
 std::string_view to_string(FocusVerdict verdict) noexcept {
     switch (verdict) {
-        case FocusVerdict::ok: return "ok";
-        case FocusVerdict::saturated: return "saturated";
-        case FocusVerdict::not_constrained: return "not_constrained";
-        case FocusVerdict::too_noisy: return "too_noisy";
-        case FocusVerdict::model_mismatch: return "model_mismatch";
+        case FocusVerdict::ok:
+            return "ok";
+        case FocusVerdict::saturated:
+            return "saturated";
+        case FocusVerdict::not_constrained:
+            return "not_constrained";
+        case FocusVerdict::too_noisy:
+            return "too_noisy";
+        case FocusVerdict::model_mismatch:
+            return "model_mismatch";
     }
     return "unknown";
 }
@@ -33,7 +37,8 @@ std::string_view to_string(FocusVerdict verdict) noexcept {
 FocusInstrument FocusInstrument::of(const SignalScene& scene, int sign) {
     const Scene& o = scene.optics();
     return FocusInstrument{Scene(o.receiver(), o.fiber(), o.beam(), Alignment{}), scene.detector(),
-                           scene.laser().pulse_length_m(), scene.sampling().sample_interval_s(), sign};
+                           scene.laser().pulse_length_m(), scene.sampling().sample_interval_s(),
+                           sign};
 }
 
 namespace detail {
@@ -81,7 +86,9 @@ bool aligned_full_capture_interval(const Scene& scene, double& z_lo, double& z_h
 
 ShapeModel::ShapeModel(const FocusInstrument& instrument, double bin_width_m,
                        double first_bin_range_m, std::vector<std::size_t> bins)
-    : instrument_(instrument), bins_(std::move(bins)), bin_width_m_(bin_width_m),
+    : instrument_(instrument),
+      bins_(std::move(bins)),
+      bin_width_m_(bin_width_m),
       pulse_length_m_(instrument.pulse_length_m) {
     kernels_.reserve(bins_.size());
     inverse_square_mass_.reserve(bins_.size());
@@ -122,7 +129,8 @@ bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<do
     double full_hi = -full_lo;
     double zl = 0.0;
     double zh = 0.0;
-    if (!kernels_.empty() && scene.alignment().is_coaxial() && aligned_full_capture_interval(scene, zl, zh)) {
+    if (!kernels_.empty() && scene.alignment().is_coaxial() &&
+        aligned_full_capture_interval(scene, zl, zh)) {
         const double a = std::max(zl, kernels_.front().lo());
         const double b = std::min(zh, kernels_.back().hi());
         if (b > a && a > z_min) {
@@ -174,7 +182,8 @@ bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<do
         std::size_t end = start;  // the run [start, end] of consecutive non-trivial bins
         while (end + 1 < n && trivial[end + 1] == 0 && bins_[end + 1] - bins_[end] <= 8) ++end;
         constexpr std::size_t kSegment = 64;
-        for (std::size_t a = start; a <= end; a += kSegment) stack.emplace_back(a, std::min(end, a + kSegment));
+        for (std::size_t a = start; a <= end; a += kSegment)
+            stack.emplace_back(a, std::min(end, a + kSegment));
         while (!stack.empty()) {
             const auto [a, b] = stack.back();
             stack.pop_back();
@@ -209,18 +218,21 @@ bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<do
     // ((dz^2 + L^2)/12) over 2; eta'' comes from the second difference of the neighbours.
     // A factor 4 of margin covers kinks (tangent circles) between the samples. Bins without
     // two consecutive neighbours, or whose estimate exceeds the tolerance, are integrated.
-    const double spread = (1.0 + (pulse_length_m_ * pulse_length_m_) / (bin_width_m_ * bin_width_m_)) / 24.0;
+    const double spread =
+        (1.0 + (pulse_length_m_ * pulse_length_m_) / (bin_width_m_ * bin_width_m_)) / 24.0;
     std::vector<double> centre(h.begin(), h.end());
     for (std::size_t j = 0; j < n; ++j) {
         if (trivial[j] != 0 || known[j] == 2) continue;  // filled bins lie on a smooth stretch
-        const bool inner = j > 0 && j + 1 < n && bins_[j - 1] + 1 == bins_[j] && bins_[j] + 1 == bins_[j + 1];
+        const bool inner =
+            j > 0 && j + 1 < n && bins_[j - 1] + 1 == bins_[j] && bins_[j] + 1 == bins_[j + 1];
         if (inner) {
             const double d2 = centre[j + 1] - 2.0 * centre[j] + centre[j - 1];
             if (4.0 * std::abs(d2) * spread <= eta_tolerance) continue;
         }
         const GateKernel& k = kernels_[j];
         const auto integrand = [&](double z) { return z > z_min ? eta(z) / (z * z) : 0.0; };
-        const GateIntegral gi = integrate_gate(k, integrand, 0.0, eta_tolerance * inverse_square_mass_[j]);
+        const GateIntegral gi =
+            integrate_gate(k, integrand, 0.0, eta_tolerance * inverse_square_mass_[j]);
         h[j] = std::clamp(gi.value / inverse_square_mass_[j], 0.0, 1.0);
     }
     return true;
@@ -231,7 +243,8 @@ namespace {
 // Parameters theta = (globals..., a_1 .. a_{K-1}); G_j eliminated bin by bin, then the
 // a_k by Gaussian elimination of the trailing block. `globals` holds, per global
 // parameter, its derivative of mu over (k, j); returns the Schur complement (row major).
-std::vector<double> eliminate(const FisherInputs& in, const std::vector<std::vector<double>>& globals) {
+std::vector<double> eliminate(const FisherInputs& in,
+                              const std::vector<std::vector<double>>& globals) {
     const std::size_t K = in.profiles;
     const std::size_t J = in.bins;
     const std::size_t M = globals.size();
@@ -275,7 +288,8 @@ std::vector<double> eliminate(const FisherInputs& in, const std::vector<std::vec
         if (!(pivot > 1e-300)) continue;
         for (std::size_t r = 0; r < p; ++r) {
             const double factor = info[r * P + p] / pivot;
-            for (std::size_t col = 0; col < p; ++col) info[r * P + col] -= factor * info[p * P + col];
+            for (std::size_t col = 0; col < p; ++col)
+                info[r * P + col] -= factor * info[p * P + col];
         }
     }
     std::vector<double> out(M * M);
@@ -314,25 +328,27 @@ namespace {
 using detail::Response;
 using detail::ShapeModel;
 
-[[noreturn]] void input_error(const std::string& what) { throw FocusInputError(what); }
+[[noreturn]] void input_error(const std::string& what) {
+    throw FocusInputError(what);
+}
 
 // Data of one fit: K profiles over the fit bins, and the nuisance state.
 struct FitData {
     std::size_t K = 0;
     std::size_t J = 0;
     bool poisson = true;
-    std::vector<double> y;              // K x J recorded values
-    std::vector<unsigned char> use;     // K x J
-    std::vector<double> variance;       // K x J (analog only)
-    std::vector<double> b;              // K backgrounds, true-count domain
-    std::vector<Response> response;     // K
+    std::vector<double> y;           // K x J recorded values
+    std::vector<unsigned char> use;  // K x J
+    std::vector<double> variance;    // K x J (analog only)
+    std::vector<double> b;           // K backgrounds, true-count domain
+    std::vector<Response> response;  // K
 };
 
 // Profiled objective: for H (K x J), solves G_j and a_k by Fisher scoring, warm-started
 // from the previous call, and returns -2 log L up to a constant (Poisson deviance, or the
 // Gaussian chi-square).
 class Nuisances {
-public:
+  public:
     explicit Nuisances(const FitData& d) : d_(d), g_(d.J, 0.0), a_(d.K, 1.0) {}
 
     // Block Newton: every G_j exactly for the current a (one-dimensional Newton per bin),
@@ -387,7 +403,8 @@ public:
                 }
                 for (std::size_t r = p + 1; r < K; ++r) {
                     const double fac = info[r * K + p] / pivot;
-                    for (std::size_t col = p; col < K; ++col) info[r * K + col] -= fac * info[p * K + col];
+                    for (std::size_t col = p; col < K; ++col)
+                        info[r * K + col] -= fac * info[p * K + col];
                     step[r] -= fac * step[p];
                 }
             }
@@ -434,7 +451,7 @@ public:
         return std::max(d_.response[k].phi(mu), 1e-300);
     }
 
-private:
+  private:
     template <class F>
     void for_each_used(F&& f) const {
         for (std::size_t k = 0; k < d_.K; ++k) {
@@ -499,7 +516,8 @@ private:
                 for (std::size_t k = 0; k < d_.K; ++k) {
                     const std::size_t idx = k * d_.J + j;
                     const double dg = a_[k] * h[idx];
-                    if (d_.use[idx] != 0 && dg > 0.0) lower = std::max(lower, (floor_mu(k) - d_.b[k]) / dg);
+                    if (d_.use[idx] != 0 && dg > 0.0)
+                        lower = std::max(lower, (floor_mu(k) - d_.b[k]) / dg);
                 }
                 g_[j] = std::max(g_[j], lower);
             }
@@ -549,8 +567,9 @@ struct Windows {
 double auto_fit_max_range_m(const FocusInstrument& inst) {
     const auto& r = inst.optics.receiver();
     const auto& b = inst.optics.beam();
-    const auto z_m = design::z_m_infinity_focus_m(r.mirror_diameter_m(), r.focal_length_m(), b.initial_diameter_m(),
-                                                  b.divergence_rad(), inst.optics.fiber().core_diameter_m());
+    const auto z_m = design::z_m_infinity_focus_m(r.mirror_diameter_m(), r.focal_length_m(),
+                                                  b.initial_diameter_m(), b.divergence_rad(),
+                                                  inst.optics.fiber().core_diameter_m());
     return z_m ? 8.0 * *z_m : std::numeric_limits<double>::infinity();
 }
 
@@ -572,18 +591,22 @@ Windows choose_windows(const FocusInstrument& inst, const Profile& p, const Focu
     const double f = inst.optics.receiver().focal_length_m();
     const double first_valid = f * (1.0 + 1e-6) + inst.pulse_length_m;
     w.fit_begin = bin_at(std::max(first_valid, o.fit_min_range_m));
-    w.fit_end = std::min(bin_at(o.fit_max_range_m > 0.0 ? o.fit_max_range_m : auto_fit_max_range_m(inst)),
-                         w.background_begin);
+    w.fit_end =
+        std::min(bin_at(o.fit_max_range_m > 0.0 ? o.fit_max_range_m : auto_fit_max_range_m(inst)),
+                 w.background_begin);
     if (w.fit_end <= w.fit_begin + 8) {
-        input_error("fit window: it must hold at least 8 bins between the first gate beyond f and "
-                    "the background window");
+        input_error(
+            "fit window: it must hold at least 8 bins between the first gate beyond f and "
+            "the background window");
     }
     return w;
 }
 
-void validate(const FocusInstrument& inst, std::span<const Profile> profiles, const FocusOptions& o) {
+void validate(const FocusInstrument& inst, std::span<const Profile> profiles,
+              const FocusOptions& o) {
     if (inst.sign != 1 && inst.sign != -1) input_error("sign must be +1 or -1");
-    if (profiles.size() < 2) input_error("at least two profiles are needed, got " + std::to_string(profiles.size()));
+    if (profiles.size() < 2)
+        input_error("at least two profiles are needed, got " + std::to_string(profiles.size()));
     const DetectorKind kind = std::holds_alternative<PhotonCountingDetector>(inst.detector)
                                   ? DetectorKind::photon_counting
                                   : DetectorKind::analog;
@@ -592,14 +615,20 @@ void validate(const FocusInstrument& inst, std::span<const Profile> profiles, co
         const Profile& p = profiles[k];
         const std::string name = "profile " + std::to_string(k);
         if (p.kind != kind) input_error(name + ": detector kind differs from the instrument's");
-        if (p.values.size() < 64) input_error(name + ": " + std::to_string(p.values.size()) + " bins, at least 64 are needed");
-        if (p.values.size() != first.values.size()) input_error(name + ": bin count differs from profile 0");
-        if (!(p.bin_width_m > 0.0) || p.bin_width_m != first.bin_width_m) input_error(name + ": bin width must be positive and equal to profile 0's");
-        if (!std::isfinite(p.first_bin_range_m) || p.first_bin_range_m < 0.0 || p.first_bin_range_m != first.first_bin_range_m) {
+        if (p.values.size() < 64)
+            input_error(name + ": " + std::to_string(p.values.size()) +
+                        " bins, at least 64 are needed");
+        if (p.values.size() != first.values.size())
+            input_error(name + ": bin count differs from profile 0");
+        if (!(p.bin_width_m > 0.0) || p.bin_width_m != first.bin_width_m)
+            input_error(name + ": bin width must be positive and equal to profile 0's");
+        if (!std::isfinite(p.first_bin_range_m) || p.first_bin_range_m < 0.0 ||
+            p.first_bin_range_m != first.first_bin_range_m) {
             input_error(name + ": first-bin range must be finite, >= 0 and equal to profile 0's");
         }
         if (p.shots < 1) input_error(name + ": shots must be >= 1");
-        if (!std::isfinite(p.stage_position_um)) input_error(name + ": stage position is not finite");
+        if (!std::isfinite(p.stage_position_um))
+            input_error(name + ": stage position is not finite");
         for (std::size_t i = 0; i < p.values.size(); ++i) {
             const double v = p.values[i];
             if (!std::isfinite(v) || (kind == DetectorKind::photon_counting && v < 0.0)) {
@@ -614,16 +643,19 @@ void validate(const FocusInstrument& inst, std::span<const Profile> profiles, co
         lo = std::min(lo, p.stage_position_um);
         hi = std::max(hi, p.stage_position_um);
     }
-    if (!(hi > lo)) input_error("the profiles must come from at least two distinct stage positions");
+    if (!(hi > lo))
+        input_error("the profiles must come from at least two distinct stage positions");
     if (!(o.eta_tolerance == 0.0 || (o.eta_tolerance >= 1e-12 && o.eta_tolerance <= 1e-3))) {
         input_error("eta_tolerance must be 0 (automatic) or in [1e-12, 1e-3]");
     }
     if (!(o.coarse_step_um > 0.0)) input_error("coarse_step_um must be > 0");
     if (!(o.search_margin_um >= 0.0)) input_error("search_margin_um must be >= 0");
-    if ((o.search_min_um != 0.0 || o.search_max_um != 0.0) && !(o.search_max_um > o.search_min_um)) {
+    if ((o.search_min_um != 0.0 || o.search_max_um != 0.0) &&
+        !(o.search_max_um > o.search_min_um)) {
         input_error("search interval: search_max_um must exceed search_min_um");
     }
-    if (!(o.p_value_floor >= 0.0 && o.p_value_floor < 1.0)) input_error("p_value_floor must be in [0, 1)");
+    if (!(o.p_value_floor >= 0.0 && o.p_value_floor < 1.0))
+        input_error("p_value_floor must be in [0, 1)");
     if (!(o.dead_time_fraction_limit > 0.0 && o.dead_time_fraction_limit < 1.0)) {
         input_error("dead_time_fraction_limit must be in (0, 1)");
     }
@@ -696,7 +728,8 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
                 bad = !(x < 1.0) || x / (1.0 - x) > options.dead_time_fraction_limit;
             } else {
                 const auto& det = std::get<AnalogDetector>(inst.detector);
-                const double lsb = det.input_range_mV / std::ldexp(1.0, static_cast<int>(det.adc_bits));
+                const double lsb =
+                    det.input_range_mV / std::ldexp(1.0, static_cast<int>(det.adc_bits));
                 bad = v >= det.input_range_mV - 2.0 * lsb;
                 const double gain_var = det.mV_per_photoelectron * det.excess_noise_factor *
                                         std::max(v - d.b[k], 0.0) / static_cast<double>(p.shots);
@@ -729,7 +762,7 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     }
 
     // Two problems over the same data: the fine one on every fit bin, and a coarse one on
-    // every fourth, for the scan that only has to find the basin.
+    // every eighth, for the scan that only has to find the basin.
     struct Problem {
         std::vector<std::size_t> bins;
         FitData data;
@@ -755,13 +788,14 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
             }
         }
         for (const std::size_t t : pick) pr->bins.push_back(bins[t]);
-        pr->model.emplace(inst, profiles.front().bin_width_m, profiles.front().first_bin_range_m, pr->bins);
+        pr->model.emplace(inst, profiles.front().bin_width_m, profiles.front().first_bin_range_m,
+                          pr->bins);
         pr->nuisances.emplace(pr->data);
         pr->h.resize(K * n);
         return pr;
     };
     const auto fine_problem = make_problem(1);
-    const auto coarse_problem = make_problem(4);
+    const auto coarse_problem = make_problem(8);
     Nuisances& nuisances = *fine_problem->nuisances;
     std::vector<double>& h = fine_problem->h;
     const ShapeModel& model = *fine_problem->model;
@@ -802,28 +836,55 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     const double q_lim_um = model.max_abs_q_m() * 1e6 * (1.0 - 1e-6);
     s_lo = std::max(s_lo, pos_hi - q_lim_um);
     s_hi = std::min(s_hi, pos_lo + q_lim_um);
-    if (!(s_hi > s_lo)) input_error("search interval is empty once every q is kept inside |q| < f/2");
+    if (!(s_hi > s_lo))
+        input_error("search interval is empty once every q is kept inside |q| < f/2");
 
-    // 1. Coarse scan: the centroid rule at a loose tolerance, only to find the basin.
+    // 1. Coarse scan: the centroid rule at a loose tolerance, only to find the basin; on a
+    // grid of twice the coarse step, then the two points a coarse step either side of the
+    // best one.
     const double coarse_tol = std::max(eta_tolerance, 1e-3);
-    const std::size_t steps =
-        std::max<std::size_t>(2, static_cast<std::size_t>(std::ceil((s_hi - s_lo) / options.coarse_step_um)));
-    const double step = (s_hi - s_lo) / static_cast<double>(steps);
+    const auto coarse = [&](double s) {
+        return evaluate(*coarse_problem, s, ShapeModel::Rule::centroid, coarse_tol);
+    };
+    const std::size_t steps = std::max<std::size_t>(
+        2, static_cast<std::size_t>(std::ceil((s_hi - s_lo) / (2.0 * options.coarse_step_um))));
+    const double wide = (s_hi - s_lo) / static_cast<double>(steps);
     std::vector<double> scan(steps + 1);
     std::size_t best = 0;
     for (std::size_t i = 0; i <= steps; ++i) {
-        scan[i] = evaluate(*coarse_problem, s_lo + step * static_cast<double>(i), ShapeModel::Rule::centroid,
-                           coarse_tol);
+        scan[i] = coarse(s_lo + wide * static_cast<double>(i));
         if (scan[i] < scan[best]) best = i;
     }
-    // 2. The parabola through the best grid point and its neighbours: its vertex starts the
-    // refinement, its curvature sets the first difference step.
-    double s_hat = s_lo + step * static_cast<double>(best);
+    const double step = 0.5 * wide;
+    double s_best = s_lo + wide * static_cast<double>(best);
+    double v_best = scan[best];
+    double v_left = s_best - step >= s_lo ? coarse(s_best - step) : inf;
+    double v_right = s_best + step <= s_hi ? coarse(s_best + step) : inf;
+    // 2. The parabola through the best point and its neighbours a coarse step away: its
+    // vertex starts the refinement, its curvature sets the first difference step.
+    if (v_left < v_best || v_right < v_best) {
+        // The minimum lies towards a neighbour: centre on it (its outer neighbour is a
+        // grid point, or the search edge).
+        const bool go_left = v_left < v_right;
+        const double centre_s = s_best + (go_left ? -step : step);
+        const double centre_v = go_left ? v_left : v_right;
+        const double outer_s = centre_s + (go_left ? -step : step);
+        const double outer_v =
+            (outer_s >= s_lo && outer_s <= s_hi)
+                ? (best > 0 && go_left ? scan[best - 1]
+                                       : (!go_left && best < steps ? scan[best + 1] : inf))
+                : inf;
+        (go_left ? v_right : v_left) = v_best;
+        (go_left ? v_left : v_right) = outer_v;
+        s_best = centre_s;
+        v_best = centre_v;
+    }
+    double s_hat = s_best;
     double hstep = 0.05 * step;
-    if (best > 0 && best < steps && std::isfinite(scan[best - 1]) && std::isfinite(scan[best + 1])) {
-        const double curv = (scan[best + 1] - 2.0 * scan[best] + scan[best - 1]) / (step * step);
+    if (std::isfinite(v_left) && std::isfinite(v_right)) {
+        const double curv = (v_right - 2.0 * v_best + v_left) / (step * step);
         if (curv > 0.0) {
-            s_hat += std::clamp(-0.5 * (scan[best + 1] - scan[best - 1]) / (step * curv), -step, step);
+            s_hat += std::clamp(-0.5 * (v_right - v_left) / (step * curv), -step, step);
             hstep = std::sqrt(2.0 / curv);
         }
     }
@@ -899,23 +960,37 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     // Lateral check: a score test of the aligned model against a small lateral misalignment
     // (a beam tilt of a fifth of the core radius over f, which is also a fiber decentre of
     // a fifth of the core radius, docs/CALIBRATION.md). Its direction in the data space is
-    // v = a G (H_probe - H), both with the centroid rule; its efficient score, with s0,
+    // v = a G (H_probe - H_base), both with the centroid rule; its efficient score, with s0,
     // G and a eliminated, is N(0, 1) under the aligned model. Misalignment only ever costs
     // capture in this direction, so the test is one-sided.
+    // The probe's beam is the same Gaussian untruncated (truncation 6: its edge holds 1e-31
+    // of the power), for which the off-axis arc weight is a Bessel closed form: any fixed
+    // direction gives a valid test, and this one costs a 1-D integral per bin instead of a
+    // nested 2-D one.
     {
-        FocusInstrument probe = inst;
         const Scene& o = inst.optics;
-        const double t_probe = 0.2 * 0.5 * o.fiber().core_diameter_m() / o.receiver().focal_length_m();
-        probe.optics = Scene(o.receiver(), o.fiber(), o.beam(), Alignment(AlignmentValues{.tilt_x_rad = t_probe}));
-        const ShapeModel probe_model(probe, profiles.front().bin_width_m, profiles.front().first_bin_range_m, bins);
+        const double t_probe =
+            0.2 * 0.5 * o.fiber().core_diameter_m() / o.receiver().focal_length_m();
+        const bool gaussian = o.beam().profile() == BeamProfile::gaussian;
+        const Beam beam(o.beam().initial_diameter_m(), o.beam().divergence_rad(),
+                        o.beam().profile(), gaussian ? 6.0 : o.beam().truncation());
+        FocusInstrument aligned_probe = inst;
+        aligned_probe.optics = Scene(o.receiver(), o.fiber(), beam, Alignment{});
+        FocusInstrument probe = inst;
+        probe.optics =
+            Scene(o.receiver(), o.fiber(), beam, Alignment(AlignmentValues{.tilt_x_rad = t_probe}));
+        const ShapeModel probe_model(probe, profiles.front().bin_width_m,
+                                     profiles.front().first_bin_range_m, bins);
+        const ShapeModel base_model(aligned_probe, profiles.front().bin_width_m,
+                                    profiles.front().first_bin_range_m, bins);
         std::vector<double> hp(K * J);
         std::vector<double> hc(K * J);
         bool ok = true;
         for (std::size_t k = 0; k < K && ok; ++k) {
             ok = probe_model.shape(q_of(k, s_hat), ShapeModel::Rule::centroid, 1e-4,
                                    std::span<double>(hp).subspan(k * J, J), out.eta_evaluations) &&
-                 model.shape(q_of(k, s_hat), ShapeModel::Rule::centroid, 1e-4,
-                             std::span<double>(hc).subspan(k * J, J), out.eta_evaluations);
+                 base_model.shape(q_of(k, s_hat), ShapeModel::Rule::centroid, 1e-4,
+                                  std::span<double>(hc).subspan(k * J, J), out.eta_evaluations);
         }
         if (ok) {
             std::vector<double> v(K * J);
@@ -950,7 +1025,8 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     out.s0_um = s_hat;
     out.fit_bins = J;
     out.chi2 = chi2;
-    out.dof = static_cast<double>(used) - static_cast<double>(bins_with_data) - static_cast<double>(K - 1) - 1.0;
+    out.dof = static_cast<double>(used) - static_cast<double>(bins_with_data) -
+              static_cast<double>(K - 1) - 1.0;
     out.chi2_dof = out.dof > 0.0 ? chi2 / out.dof : 0.0;
     out.p_value = out.dof > 0.0 ? boost::math::gamma_q(0.5 * out.dof, 0.5 * chi2) : 0.0;
     out.crb_sigma_um = info > 0.0 ? 1.0 / std::sqrt(info) : inf;
@@ -964,7 +1040,8 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     const double edge = 2.0 * step;
     if (saturated > 0) {
         out.verdict = FocusVerdict::saturated;
-        out.reason = std::to_string(saturated) + " bins in the fit window are beyond the detector's linear range";
+        out.reason = std::to_string(saturated) +
+                     " bins in the fit window are beyond the detector's linear range";
     } else if (!(out.dof > 0.0) || !std::isfinite(out.crb_sigma_um)) {
         out.verdict = FocusVerdict::not_constrained;
         out.reason = "the data do not constrain s0 (no degrees of freedom or zero information)";
@@ -974,12 +1051,14 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
                      std::to_string(s_hi) + "] um";
     } else if (0.5 * std::erfc(out.lateral_score_z / std::sqrt(2.0)) < options.p_value_floor) {
         out.verdict = FocusVerdict::model_mismatch;
-        out.reason = "lateral misalignment suspected: the data lose capture the way a decentred fiber or a "
-                     "tilted beam does (score z = " + std::to_string(out.lateral_score_z) + ")";
+        out.reason =
+            "lateral misalignment suspected: the data lose capture the way a decentred fiber or a "
+            "tilted beam does (score z = " +
+            std::to_string(out.lateral_score_z) + ")";
     } else if (out.p_value < options.p_value_floor) {
         out.verdict = FocusVerdict::model_mismatch;
-        out.reason = "the aligned model does not explain the data: chi2/dof = " + std::to_string(out.chi2_dof) +
-                     ", p = " + std::to_string(out.p_value);
+        out.reason = "the aligned model does not explain the data: chi2/dof = " +
+                     std::to_string(out.chi2_dof) + ", p = " + std::to_string(out.p_value);
     } else if (out.sigma_um > options.max_sigma_um) {
         out.verdict = FocusVerdict::too_noisy;
         out.reason = "sigma = " + std::to_string(out.sigma_um) + " um exceeds the limit of " +

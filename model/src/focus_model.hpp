@@ -15,7 +15,7 @@ namespace lidar::model::detail {
 /// H_i(q): the aligned receiver's capture efficiency averaged over each bin's gate kernel
 /// with the 1/z^2 weight, for the bins listed at construction.
 class ShapeModel {
-public:
+  public:
     ShapeModel(const FocusInstrument& instrument, double bin_width_m, double first_bin_range_m,
                std::vector<std::size_t> bins);
 
@@ -34,7 +34,7 @@ public:
     [[nodiscard]] const std::vector<std::size_t>& bins() const noexcept { return bins_; }
     [[nodiscard]] double max_abs_q_m() const noexcept;
 
-private:
+  private:
     FocusInstrument instrument_;
     std::vector<std::size_t> bins_;
     std::vector<GateKernel> kernels_;
@@ -64,12 +64,12 @@ struct Response {
 struct FisherInputs {
     std::size_t profiles = 0;
     std::size_t bins = 0;
-    std::span<const double> h;        // H_kj
-    std::span<const double> dh_ds;    // dH_kj/ds0 (per micrometre)
-    std::span<const double> g;        // G_j
-    std::span<const double> a;        // a_k
-    std::span<const double> b;        // b_k
-    std::span<const double> variance; // of the recorded value per (k, j); empty: Poisson (lambda)
+    std::span<const double> h;         // H_kj
+    std::span<const double> dh_ds;     // dH_kj/ds0 (per micrometre)
+    std::span<const double> g;         // G_j
+    std::span<const double> a;         // a_k
+    std::span<const double> b;         // b_k
+    std::span<const double> variance;  // of the recorded value per (k, j); empty: Poisson (lambda)
     std::span<const unsigned char> use;  // 1 where (k, j) enters; empty: all
     std::span<const Response> response;
 };
@@ -86,6 +86,7 @@ struct Information2 {
     double sc = 0.0;
     double cc = 0.0;
 };
-[[nodiscard]] Information2 effective_information(const FisherInputs& in, std::span<const double> dmu_dc);
+[[nodiscard]] Information2 effective_information(const FisherInputs& in,
+                                                 std::span<const double> dmu_dc);
 
 }  // namespace lidar::model::detail

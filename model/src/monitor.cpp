@@ -13,10 +13,14 @@ namespace lidar::model {
 
 std::string_view to_string(MonitorEvent::Kind kind) noexcept {
     switch (kind) {
-        case MonitorEvent::Kind::focus_drift_raised: return "focus_drift_raised";
-        case MonitorEvent::Kind::focus_drift_cleared: return "focus_drift_cleared";
-        case MonitorEvent::Kind::lateral_raised: return "lateral_misalignment_raised";
-        case MonitorEvent::Kind::lateral_cleared: return "lateral_misalignment_cleared";
+        case MonitorEvent::Kind::focus_drift_raised:
+            return "focus_drift_raised";
+        case MonitorEvent::Kind::focus_drift_cleared:
+            return "focus_drift_cleared";
+        case MonitorEvent::Kind::lateral_raised:
+            return "lateral_misalignment_raised";
+        case MonitorEvent::Kind::lateral_cleared:
+            return "lateral_misalignment_cleared";
     }
     return "unknown";
 }
@@ -53,16 +57,17 @@ void require(bool ok, const char* name, double value, const char* allowed) {
 }  // namespace
 
 MisalignmentMonitor::MisalignmentMonitor(const MonitorOptions& o) : options_(o) {
-    require(std::isfinite(o.calibrated_s0_um), "monitor.calibrated_s0_um", o.calibrated_s0_um, "finite");
-    require(o.drift_threshold_um > 0.0 && std::isfinite(o.drift_threshold_um), "monitor.drift_threshold_um",
-            o.drift_threshold_um, "> 0");
-    require(o.typical_sigma_um > 0.0 && std::isfinite(o.typical_sigma_um), "monitor.typical_sigma_um",
-            o.typical_sigma_um, "> 0");
+    require(std::isfinite(o.calibrated_s0_um), "monitor.calibrated_s0_um", o.calibrated_s0_um,
+            "finite");
+    require(o.drift_threshold_um > 0.0 && std::isfinite(o.drift_threshold_um),
+            "monitor.drift_threshold_um", o.drift_threshold_um, "> 0");
+    require(o.typical_sigma_um > 0.0 && std::isfinite(o.typical_sigma_um),
+            "monitor.typical_sigma_um", o.typical_sigma_um, "> 0");
     require(o.cycle_s > 0.0 && std::isfinite(o.cycle_s), "monitor.cycle_s", o.cycle_s, "> 0");
-    require(o.false_alarms_per_hour > 0.0 && o.false_alarms_per_hour <= 60.0, "monitor.false_alarms_per_hour",
-            o.false_alarms_per_hour, "in (0, 60]");
-    require(o.lateral_excess_sigma > 0.0 && std::isfinite(o.lateral_excess_sigma), "monitor.lateral_excess_sigma",
-            o.lateral_excess_sigma, "> 0");
+    require(o.false_alarms_per_hour > 0.0 && o.false_alarms_per_hour <= 60.0,
+            "monitor.false_alarms_per_hour", o.false_alarms_per_hour, "in (0, 60]");
+    require(o.lateral_excess_sigma > 0.0 && std::isfinite(o.lateral_excess_sigma),
+            "monitor.lateral_excess_sigma", o.lateral_excess_sigma, "> 0");
     // In-control ARL (cycles) that makes the expected false alarms per hour the request:
     // cycles per hour / ARL. The two-sided drift detector runs two one-sided CUSUMs, each
     // given half the budget.
@@ -87,7 +92,8 @@ double MisalignmentMonitor::detection_delay_s(double drift_um) const noexcept {
 
 std::vector<MonitorEvent> MisalignmentMonitor::update(const FocusFit& fit, double time_s) {
     std::vector<MonitorEvent> events;
-    const bool informative = fit.verdict == FocusVerdict::ok || fit.verdict == FocusVerdict::model_mismatch;
+    const bool informative =
+        fit.verdict == FocusVerdict::ok || fit.verdict == FocusVerdict::model_mismatch;
     if (!informative || !(fit.dof > 0.0)) return events;
     // Lateral: the fit's score statistic against a small lateral misalignment, N(0, 1)
     // when aligned.
@@ -96,8 +102,10 @@ std::vector<MonitorEvent> MisalignmentMonitor::update(const FocusFit& fit, doubl
     if (!lateral_alarm_ && lateral_ > h_lateral_) {
         lateral_alarm_ = true;
         events.push_back({MonitorEvent::Kind::lateral_raised, time_s, lateral_, h_lateral_, 0.0,
-                          "lateral misalignment: the profiles lose capture as a decentred fiber or a tilted beam "
-                          "makes them (score z = " + std::to_string(y) + ")"});
+                          "lateral misalignment: the profiles lose capture as a decentred fiber or "
+                          "a tilted beam "
+                          "makes them (score z = " +
+                              std::to_string(y) + ")"});
     } else if (lateral_alarm_ && lateral_ == 0.0) {
         lateral_alarm_ = false;
         events.push_back({MonitorEvent::Kind::lateral_cleared, time_s, lateral_, h_lateral_, 0.0,

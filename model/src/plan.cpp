@@ -17,10 +17,14 @@ namespace lidar::model {
 
 std::string_view to_string(TargetMode mode) noexcept {
     switch (mode) {
-        case TargetMode::infinity: return "infinity";
-        case TargetMode::max_capture: return "max-capture";
-        case TargetMode::dynamic_range: return "dynamic-range";
-        case TargetMode::given_q: return "q";
+        case TargetMode::infinity:
+            return "infinity";
+        case TargetMode::max_capture:
+            return "max-capture";
+        case TargetMode::dynamic_range:
+            return "dynamic-range";
+        case TargetMode::given_q:
+            return "q";
     }
     return "unknown";
 }
@@ -33,7 +37,7 @@ using detail::ShapeModel;
 // The estimator's model evaluated on a scene's truth: per-shot signal without the capture
 // efficiency G1_j, background, detector; H and dH/ds0 per candidate offset q.
 class ExpectedFisher {
-public:
+  public:
     ExpectedFisher(const SignalScene& scene, int sign) : scene_(scene), sign_(sign) {
         if (sign != 1 && sign != -1) throw FocusInputError("sign must be +1 or -1");
         const FocusInstrument inst = FocusInstrument::of(scene, sign);
@@ -53,7 +57,8 @@ public:
         for (std::size_t j = 0; j < bins_.size(); ++j) {
             // beta T^2 at the kernel centroid (smooth across a bin) times the closed-form
             // integral of K/z^2 over the kernel's linear pieces.
-            const detail::GateKernel k(smp.bin_start_m(bins_[j]), smp.bin_width_m(), inst.pulse_length_m);
+            const detail::GateKernel k(smp.bin_start_m(bins_[j]), smp.bin_width_m(),
+                                       inst.pulse_length_m);
             double mass = 0.0;
             for (const auto& p : k.pieces()) {
                 if (!(p.b > p.a)) continue;
@@ -84,7 +89,8 @@ public:
         if (!model_->shape(q_m, ShapeModel::Rule::gate, kTolerance, s.h, evals) ||
             !model_->shape(q_m + dq, ShapeModel::Rule::gate, kTolerance, hp, evals) ||
             !model_->shape(q_m - dq, ShapeModel::Rule::gate, kTolerance, hm, evals)) {
-            throw FocusInputError("a position puts the fiber outside |q| < f/2 (q = " + std::to_string(q_m) + " m)");
+            throw FocusInputError(
+                "a position puts the fiber outside |q| < f/2 (q = " + std::to_string(q_m) + " m)");
         }
         for (std::size_t j = 0; j < J; ++j) s.dh_ds[j] = (hm[j] - hp[j]) / (2.0 * delta_um);
         return s;
@@ -103,8 +109,10 @@ public:
         std::vector<double> variance;
         std::vector<Response> resp(K);
         for (std::size_t k = 0; k < K; ++k) {
-            std::copy(shapes[k]->h.begin(), shapes[k]->h.end(), h.begin() + static_cast<std::ptrdiff_t>(k * J));
-            std::copy(shapes[k]->dh_ds.begin(), shapes[k]->dh_ds.end(), dh.begin() + static_cast<std::ptrdiff_t>(k * J));
+            std::copy(shapes[k]->h.begin(), shapes[k]->h.end(),
+                      h.begin() + static_cast<std::ptrdiff_t>(k * J));
+            std::copy(shapes[k]->dh_ds.begin(), shapes[k]->dh_ds.end(),
+                      dh.begin() + static_cast<std::ptrdiff_t>(k * J));
         }
         if (poisson_) {
             // Recorded: N-shot count sums. G_j = G1_j N_0; a_k = N_k/N_0 folds unequal shots in.
@@ -115,7 +123,8 @@ public:
                 const double nk = static_cast<double>(shots[k]);
                 a[k] = nk / n0;
                 b[k] = bg_pe_ * nk;
-                resp[k].dead_time_c = det.dead_time_s / (nk * scene_.sampling().sample_interval_s());
+                resp[k].dead_time_c =
+                    det.dead_time_s / (nk * scene_.sampling().sample_interval_s());
             }
         } else {
             // Recorded: mean mV per shot, variance (sigma_e^2 + LSB^2/12 + kappa^2 F pe)/N_k.
@@ -131,7 +140,8 @@ public:
                     const double pe = h[k * J + j] * g1_[j] + bg_pe_;
                     variance[k * J + j] = (det.noise_rms_mV * det.noise_rms_mV + lsb * lsb / 12.0 +
                                            det.mV_per_photoelectron * det.mV_per_photoelectron *
-                                               det.excess_noise_factor * pe) / nk;
+                                               det.excess_noise_factor * pe) /
+                                          nk;
                 }
             }
         }
@@ -149,7 +159,7 @@ public:
         return info > 0.0 ? 1.0 / std::sqrt(info) : std::numeric_limits<double>::infinity();
     }
 
-private:
+  private:
     static constexpr double kTolerance = 1e-9;
     const SignalScene& scene_;
     double sign_;
@@ -167,8 +177,10 @@ void require(bool ok, const char* name, double value, const char* allowed) {
 }  // namespace
 
 double focus_cramer_rao_um(const SignalScene& scene, int sign, double s0_um,
-                           std::span<const double> positions_um, std::span<const std::uint64_t> shots) {
-    if (positions_um.size() != shots.size()) throw FocusInputError("positions and shots differ in length");
+                           std::span<const double> positions_um,
+                           std::span<const std::uint64_t> shots) {
+    if (positions_um.size() != shots.size())
+        throw FocusInputError("positions and shots differ in length");
     if (positions_um.size() < 2) throw FocusInputError("at least two positions are needed");
     const ExpectedFisher fisher(scene, sign);
     std::vector<ExpectedFisher::Shape> shapes;
@@ -186,13 +198,15 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     require(o.max_positions >= 2 && o.max_positions <= 10, "plan.max_positions",
             static_cast<double>(o.max_positions), "2 .. 10");
     require(o.min_shots >= 1, "plan.min_shots", static_cast<double>(o.min_shots), ">= 1");
-    require(o.budget_shots >= 2 * o.min_shots && o.budget_shots <= 1'000'000'000'000ULL, "plan.budget_shots",
-            static_cast<double>(o.budget_shots), ">= 2 * min_shots and <= 1e12");
-    require(std::abs(o.q_min_m) < 0.5 * f && std::isfinite(o.q_min_m), "plan.q_min_m", o.q_min_m, "|q| < f/2");
+    require(o.budget_shots >= 2 * o.min_shots && o.budget_shots <= 1'000'000'000'000ULL,
+            "plan.budget_shots", static_cast<double>(o.budget_shots),
+            ">= 2 * min_shots and <= 1e12");
+    require(std::abs(o.q_min_m) < 0.5 * f && std::isfinite(o.q_min_m), "plan.q_min_m", o.q_min_m,
+            "|q| < f/2");
     require(std::abs(o.q_max_m) < 0.5 * f && o.q_max_m > o.q_min_m, "plan.q_max_m", o.q_max_m,
             "> q_min_m and |q| < f/2");
-    require(o.q_step_m > 0.0 && (o.q_max_m - o.q_min_m) / o.q_step_m <= 200.0, "plan.q_step_m", o.q_step_m,
-            "> 0, at most 200 candidates");
+    require(o.q_step_m > 0.0 && (o.q_max_m - o.q_min_m) / o.q_step_m <= 200.0, "plan.q_step_m",
+            o.q_step_m, "> 0, at most 200 candidates");
 
     const ExpectedFisher fisher(scene, o.sign);
     std::vector<double> cand_q;
@@ -204,8 +218,8 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
 
     FocusPlan best;
     best.expected_sigma_um = std::numeric_limits<double>::infinity();
-    const std::size_t max_n = std::min<std::size_t>(o.max_positions,
-                                                    static_cast<std::size_t>(o.budget_shots / o.min_shots));
+    const std::size_t max_n = std::min<std::size_t>(
+        o.max_positions, static_cast<std::size_t>(o.budget_shots / o.min_shots));
     for (std::size_t n = 2; n <= max_n; ++n) {
         const std::vector<std::uint64_t> shots(n, o.budget_shots / n);
         // Start spread over the candidates; exchange one position at a time.
@@ -274,7 +288,8 @@ double dynamic_range(const Scene& aligned, double q, double z_lo, double z_hi) {
 
 }  // namespace
 
-OperatingPoint operating_point(const Scene& optics, double s0_um, int sign, const TargetRequest& r) {
+OperatingPoint operating_point(const Scene& optics, double s0_um, int sign,
+                               const TargetRequest& r) {
     if (sign != 1 && sign != -1) throw FocusInputError("sign must be +1 or -1");
     require(std::isfinite(s0_um), "s0_um", s0_um, "finite");
     const Scene aligned(optics.receiver(), optics.fiber(), optics.beam(), Alignment{});
@@ -283,35 +298,47 @@ OperatingPoint operating_point(const Scene& optics, double s0_um, int sign, cons
     out.mode = r.mode;
     const auto q_maxcap = design::exact_max_capture_q_m(aligned);
     switch (r.mode) {
-        case TargetMode::infinity: out.q_m = 0.0; break;
+        case TargetMode::infinity:
+            out.q_m = 0.0;
+            break;
         case TargetMode::given_q:
-            require(std::isfinite(r.q_m) && std::abs(r.q_m) < 0.5 * f, "target.q_m", r.q_m, "|q| < f/2");
+            require(std::isfinite(r.q_m) && std::abs(r.q_m) < 0.5 * f, "target.q_m", r.q_m,
+                    "|q| < f/2");
             out.q_m = r.q_m;
             break;
         case TargetMode::max_capture: {
             if (!q_maxcap) {
-                throw ParameterError("target.mode", 0.0,
-                                     "a receiver whose far-field image fits the core (no maximum-capture q exists)");
+                throw ParameterError(
+                    "target.mode", 0.0,
+                    "a receiver whose far-field image fits the core (no maximum-capture q exists)");
             }
             out.q_m = *q_maxcap;
             const auto& rc = aligned.receiver();
-            const auto zt = design::z_t_m(rc.mirror_diameter_m(), f, aligned.beam().initial_diameter_m(),
-                                          aligned.beam().divergence_rad(), aligned.fiber().core_diameter_m());
-            if (zt) out.paper_q_m = design::q_max_capture_m(rc.mirror_diameter_m(), f, aligned.beam().initial_diameter_m(), *zt);
+            const auto zt =
+                design::z_t_m(rc.mirror_diameter_m(), f, aligned.beam().initial_diameter_m(),
+                              aligned.beam().divergence_rad(), aligned.fiber().core_diameter_m());
+            if (zt)
+                out.paper_q_m = design::q_max_capture_m(rc.mirror_diameter_m(), f,
+                                                        aligned.beam().initial_diameter_m(), *zt);
             break;
         }
         case TargetMode::dynamic_range: {
-            require(std::isfinite(r.window_min_m) && r.window_min_m > f, "target.window_min_m", r.window_min_m, "> f");
-            require(std::isfinite(r.window_max_m) && r.window_max_m > r.window_min_m && r.window_max_m <= 1e6,
+            require(std::isfinite(r.window_min_m) && r.window_min_m > f, "target.window_min_m",
+                    r.window_min_m, "> f");
+            require(std::isfinite(r.window_max_m) && r.window_max_m > r.window_min_m &&
+                        r.window_max_m <= 1e6,
                     "target.window_max_m", r.window_max_m, "> window_min_m and <= 1e6 m");
-            require(std::isfinite(r.max_dynamic_range) && r.max_dynamic_range > 1.0, "target.max_dynamic_range",
-                    r.max_dynamic_range, "> 1");
+            require(std::isfinite(r.max_dynamic_range) && r.max_dynamic_range > 1.0,
+                    "target.max_dynamic_range", r.max_dynamic_range, "> 1");
             const double q_top = q_maxcap.value_or(0.0);
-            const auto dr = [&](double q) { return dynamic_range(aligned, q, r.window_min_m, r.window_max_m); };
+            const auto dr = [&](double q) {
+                return dynamic_range(aligned, q, r.window_min_m, r.window_max_m);
+            };
             const double dr0 = dr(0.0);
             if (!(dr0 <= r.max_dynamic_range) && q_top <= 0.0) {
                 throw ParameterError("target.max_dynamic_range", r.max_dynamic_range,
-                                     ">= " + std::to_string(dr0) + ", the smallest dynamic range reachable over the window");
+                                     ">= " + std::to_string(dr0) +
+                                         ", the smallest dynamic range reachable over the window");
             }
             // Largest feasible q on a grid from 0 to the maximum-capture q, then bisection.
             constexpr int kGrid = 48;
@@ -350,7 +377,8 @@ OperatingPoint operating_point(const Scene& optics, double s0_um, int sign, cons
     }
     double zl = 0.0;
     double zh = 0.0;
-    if (detail::aligned_full_capture_interval(aligned.with_q(out.q_m), zl, zh) && zl > f) out.full_capture_m = zl;
+    if (detail::aligned_full_capture_interval(aligned.with_q(out.q_m), zl, zh) && zl > f)
+        out.full_capture_m = zl;
     out.stage_position_um = s0_um + sign * out.q_m * 1e6;
     return out;
 }

@@ -41,26 +41,13 @@
 #include "gate_kernel.hpp"
 #include "lidar/model/efficiency.hpp"
 #include "random.hpp"
+#include "validate.hpp"
 
 namespace lidar::model {
 namespace {
 
-std::string shortest(double value) {
-    std::array<char, 32> buf{};
-    const auto res = std::to_chars(buf.data(), buf.data() + buf.size(), value);
-    return std::string(buf.data(), res.ptr);
-}
-
-// lo <= value <= hi (open ends when asked), finite; otherwise ParameterError naming it.
-void require(const std::string& name, double value, double lo, double hi, bool open_lo = false,
-             bool open_hi = false) {
-    const bool ok = std::isfinite(value) && (open_lo ? value > lo : value >= lo) &&
-                    (open_hi ? value < hi : value <= hi);
-    if (ok) return;
-    throw ParameterError(name, value,
-                         std::string("finite and in ") + (open_lo ? "(" : "[") + shortest(lo) +
-                             ", " + shortest(hi) + (open_hi ? ")" : "]"));
-}
+using detail::require;
+using detail::shortest;
 
 void check_detector(const PhotonCountingDetector& d) {
     require("detector.efficiency", d.efficiency, 0.0, 1.0, true, false);

@@ -1,17 +1,18 @@
 // The focus estimator: its forward model against direct quadrature, its Fisher
 // information against a dense inverse, recovery of s0 from simulated profiles, and the
 // verdicts that stop a wrong number from being used.
+#include "lidar/model/focus.hpp"
+
+#include <gtest/gtest.h>
+
+#include <boost/math/quadrature/gauss_kronrod.hpp>
 #include <cmath>
 #include <random>
 #include <vector>
 
-#include <boost/math/quadrature/gauss_kronrod.hpp>
-#include <gtest/gtest.h>
-
 #include "focus_model.hpp"
 #include "lidar/model/design.hpp"
 #include "lidar/model/efficiency.hpp"
-#include "lidar/model/focus.hpp"
 #include "lidar/model/signal.hpp"
 
 namespace lidar::model {
@@ -19,8 +20,9 @@ namespace {
 
 // Profiles of `scene` with the infinity focus at s0 and the stage at `positions`; noise
 // free (the expected values themselves) when seed is 0.
-std::vector<Profile> profiles_of(const SignalScene& scene, double s0_um, const std::vector<double>& positions,
-                                 int sign, std::uint64_t seed) {
+std::vector<Profile> profiles_of(const SignalScene& scene, double s0_um,
+                                 const std::vector<double>& positions, int sign,
+                                 std::uint64_t seed) {
     std::vector<Profile> out;
     for (std::size_t k = 0; k < positions.size(); ++k) {
         AlignmentValues a = scene.optics().alignment().values();
@@ -87,13 +89,17 @@ TEST(FocusModel, ShapeIsTheGateAverageOfEtaWeightedByInverseSquare) {
                 return std::max(0.0, hi - lo) / L;
             };
             const double f = inst.optics.receiver().focal_length_m();
-            const auto num = [&](double z) { return z > f * 1.000001 ? kernel(z) * em.at(z).eta / (z * z) : 0.0; };
+            const auto num = [&](double z) {
+                return z > f * 1.000001 ? kernel(z) * em.at(z).eta / (z * z) : 0.0;
+            };
             const auto den = [&](double z) { return kernel(z) / (z * z); };
             using GK = boost::math::quadrature::gauss_kronrod<double, 61>;
             const double a = std::max(r - L, f * 1.000001);
-            const double n = GK::integrate(num, a, r, 15, 1e-12) + GK::integrate(num, r, r - L + dz, 15, 1e-12) +
+            const double n = GK::integrate(num, a, r, 15, 1e-12) +
+                             GK::integrate(num, r, r - L + dz, 15, 1e-12) +
                              GK::integrate(num, r - L + dz, r + dz, 15, 1e-12);
-            const double d = GK::integrate(den, r - L, r, 15, 1e-13) + GK::integrate(den, r, r - L + dz, 15, 1e-13) +
+            const double d = GK::integrate(den, r - L, r, 15, 1e-13) +
+                             GK::integrate(den, r, r - L + dz, 15, 1e-13) +
                              GK::integrate(den, r - L + dz, r + dz, 15, 1e-13);
             EXPECT_NEAR(h[j], n / d, 2e-6) << "q = " << q << ", bin " << bins[j];
         }
@@ -167,9 +173,10 @@ TEST(Focus, NoiseFreeProfilesGiveTheTruth) {
     // simulator's shows up as a bias. Allowed: 0.05 of the bound (a tenth of the issue's
     // bias budget), for the reference scene and a strong aerosol gradient in the window.
     const SignalScene ref = SignalScene::reference();
-    const Atmosphere gradient(532e-9, 100.0,
-                              {AerosolLayer{AerosolLayer::Kind::boundary_layer, 0.0, 400.0, 40.0, 5e-4, 40.0},
-                               AerosolLayer{AerosolLayer::Kind::elevated, 700.0, 900.0, 30.0, 3e-4, 60.0}});
+    const Atmosphere gradient(
+        532e-9, 100.0,
+        {AerosolLayer{AerosolLayer::Kind::boundary_layer, 0.0, 400.0, 40.0, 5e-4, 40.0},
+         AerosolLayer{AerosolLayer::Kind::elevated, 700.0, 900.0, 30.0, 3e-4, 60.0}});
     for (const SignalScene& scene : {ref, ref.with_atmosphere(gradient)}) {
         const double s0 = 321.0;
         std::vector<double> pos;
@@ -215,7 +222,8 @@ TEST(Focus, AnalogProfilesToo) {
 }
 
 TEST(Focus, SaturatedProfilesSaySo) {
-    const SignalScene bright = SignalScene::reference().with_laser(Laser(532e-9, 200e-6, 10e-9, 4000.0));
+    const SignalScene bright =
+        SignalScene::reference().with_laser(Laser(532e-9, 200e-6, 10e-9, 4000.0));
     const auto profiles = profiles_of(bright, 0.0, kPositions, +1, 3);
     const FocusFit fit = fit_focus(FocusInstrument::of(bright), profiles);
     EXPECT_EQ(fit.verdict, FocusVerdict::saturated);
@@ -242,7 +250,8 @@ TEST(Focus, MisalignedTruthIsFlaggedOrCoveredBySigma) {
 }
 
 TEST(Focus, BackgroundOnlyDataAreNotAnAnswer) {
-    const SignalScene dark = SignalScene::reference().with_laser(Laser(532e-9, 1e-12, 10e-9, 4000.0));
+    const SignalScene dark =
+        SignalScene::reference().with_laser(Laser(532e-9, 1e-12, 10e-9, 4000.0));
     const auto profiles = profiles_of(dark, 0.0, kPositions, +1, 9);
     const FocusFit fit = fit_focus(FocusInstrument::of(dark), profiles);
     EXPECT_NE(fit.verdict, FocusVerdict::ok) << "s0 " << fit.s0_um << " sigma " << fit.sigma_um;
@@ -252,7 +261,8 @@ TEST(Focus, BadInputIsAnErrorThatSaysWhat) {
     const SignalScene scene = SignalScene::reference();
     const FocusInstrument inst = FocusInstrument::of(scene);
     auto profiles = profiles_of(scene, 0.0, {0.0, 1000.0}, +1, 1);
-    const auto message = [&](std::vector<Profile> p, const FocusInstrument& i = FocusInstrument::of(SignalScene::reference())) {
+    const auto message = [&](std::vector<Profile> p, const FocusInstrument& i = FocusInstrument::of(
+                                                         SignalScene::reference())) {
         try {
             (void)fit_focus(i, p);
         } catch (const FocusInputError& e) {
@@ -261,7 +271,8 @@ TEST(Focus, BadInputIsAnErrorThatSaysWhat) {
         return std::string("no error");
     };
     EXPECT_NE(message({profiles[0]}).find("at least two profiles"), std::string::npos);
-    EXPECT_NE(message({profiles[0], profiles[0]}).find("distinct stage positions"), std::string::npos);
+    EXPECT_NE(message({profiles[0], profiles[0]}).find("distinct stage positions"),
+              std::string::npos);
     auto shorter = profiles;
     shorter[1].values.resize(2048);
     EXPECT_NE(message(shorter).find("profile 1: bin count"), std::string::npos);

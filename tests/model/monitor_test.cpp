@@ -1,11 +1,11 @@
 // Misalignment detector: Siegmund's run lengths, measured false alarms and delays on
 // synthetic fits, and the lateral detector.
-#include <cmath>
-#include <random>
+#include "lidar/model/monitor.hpp"
 
 #include <gtest/gtest.h>
 
-#include "lidar/model/monitor.hpp"
+#include <cmath>
+#include <random>
 
 namespace lidar::model {
 namespace {
@@ -48,7 +48,8 @@ TEST(Monitor, MeasuredFalseAlarmsAndDelaysMatchTheStatedOnes) {
         MisalignmentMonitor m(o);
         for (int t = 0; t < 1'000'000; ++t) {
             ++cycles;
-            const auto ev = m.update(fit_with(100.0 + 10.0 * n01(rng), 10.0, 5000.0, 5000.0), t * 60.0);
+            const auto ev =
+                m.update(fit_with(100.0 + 10.0 * n01(rng), 10.0, 5000.0, 5000.0), t * 60.0);
             if (m.focus_drift_alarm()) {
                 ++alarms;
                 break;
@@ -58,7 +59,8 @@ TEST(Monitor, MeasuredFalseAlarmsAndDelaysMatchTheStatedOnes) {
     const double measured_per_hour = alarms / (cycles / 60.0);
     // 400 runs: the mean run length is known to 5 % (1 sigma); Siegmund adds a few %.
     EXPECT_NEAR(measured_per_hour, o.false_alarms_per_hour, 0.2 * o.false_alarms_per_hour);
-    EXPECT_NEAR(probe.false_alarm_probability_per_hour(), -std::expm1(-o.false_alarms_per_hour), 1e-6);
+    EXPECT_NEAR(probe.false_alarm_probability_per_hour(), -std::expm1(-o.false_alarms_per_hour),
+                1e-6);
     // Step drift of 2 x threshold: mean delay against the stated one (within 20 %).
     double delay = 0.0;
     for (int run = 0; run < 300; ++run) {

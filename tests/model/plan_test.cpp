@@ -1,14 +1,15 @@
 // Experiment design and operating points.
+#include "lidar/model/plan.hpp"
+
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <string>
 #include <vector>
 
-#include <gtest/gtest.h>
-
 #include "lidar/model/design.hpp"
 #include "lidar/model/efficiency.hpp"
 #include "lidar/model/focus.hpp"
-#include "lidar/model/plan.hpp"
 
 namespace lidar::model {
 namespace {
@@ -30,8 +31,8 @@ TEST(Plan, DesignIsTheBestOfItsCandidatesAndScalesWithShots) {
     EXPECT_DOUBLE_EQ(p.expected_sigma_um, best);
     EXPECT_GT(p.expected_sigma_um, 0.0);
     // The plan's bound is focus_cramer_rao_um of its own design.
-    EXPECT_NEAR(focus_cramer_rao_um(scene, +1, o.s0_guess_um, p.positions_um, p.shots), p.expected_sigma_um,
-                1e-9 * p.expected_sigma_um);
+    EXPECT_NEAR(focus_cramer_rao_um(scene, +1, o.s0_guess_um, p.positions_um, p.shots),
+                p.expected_sigma_um, 1e-9 * p.expected_sigma_um);
     // Positions follow s = s0 + sign q.
     for (std::size_t i = 0; i < p.q_m.size(); ++i) {
         EXPECT_NEAR(p.positions_um[i], o.s0_guess_um + p.q_m[i] * 1e6, 1e-6);
@@ -88,7 +89,8 @@ TEST(OperatingPoint, ModesGiveTheirQAndTheStagePosition) {
     ASSERT_TRUE(mc.full_capture_m.has_value());
     const auto given = operating_point(optics, 0.0, +1, TargetRequest{TargetMode::given_q, 1.5e-3});
     EXPECT_NEAR(given.stage_position_um, 1500.0, 1e-9);
-    EXPECT_THROW((void)operating_point(optics, 0.0, +1, TargetRequest{TargetMode::given_q, 0.6}), ParameterError);
+    EXPECT_THROW((void)operating_point(optics, 0.0, +1, TargetRequest{TargetMode::given_q, 0.6}),
+                 ParameterError);
 }
 
 TEST(OperatingPoint, DynamicRangeModeMeetsTheLimitAtTheLargestQ) {

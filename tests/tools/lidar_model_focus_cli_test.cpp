@@ -644,9 +644,10 @@ TEST(Simulate, AFailedRenameLeavesNothingBehind) {
 // ---------------------------------------------------------------------------------------
 // calibrate
 
-const std::vector<std::string> kCalibrateKeys{"s0_um",  "sigma_um", "crb_sigma_um", "chi2",
-                                              "dof",    "chi2_dof", "p_value",      "verdict",
-                                              "reason", "fit_bins", "profiles",     "targets"};
+const std::vector<std::string> kCalibrateKeys{"s0_um",    "sigma_um",        "crb_sigma_um", "chi2",
+                                              "dof",      "chi2_dof",        "p_value",      "lateral_score_z",
+                                              "verdict",  "reason",          "fit_bins",     "profiles",
+                                              "targets"};
 
 // The check the calibration is for: on the reference scene, with s0 = 1234 um and seed 7,
 // the fit is ok, within 4 sigma of the truth, with a sigma within a factor 2 of the
@@ -684,6 +685,7 @@ TEST(Calibrate, RecoversTheFocusOfTheReferenceScene) {
     EXPECT_EQ(num(out, "dof"), fit.dof);
     EXPECT_EQ(num(out, "chi2_dof"), fit.chi2_dof);
     EXPECT_EQ(num(out, "p_value"), fit.p_value);
+    EXPECT_EQ(num(out, "lateral_score_z"), fit.lateral_score_z);
     EXPECT_EQ(str(out, "verdict"), std::string(lm::to_string(fit.verdict)));
     EXPECT_EQ(num(out, "fit_bins"), static_cast<double>(fit.fit_bins));
     const json::array& profiles = out.at("profiles").get_array();

@@ -45,6 +45,7 @@ constexpr std::string_view kDescription =
     "the limit) and, with --q, that q; stage position s = s0 + sign q 1e6 um. A target\n"
     "without a solution is reported with the reason instead of its values.\n"
     "JSON keys: s0_um, sigma_um (1 sigma), crb_sigma_um, chi2, dof, chi2_dof, p_value,\n"
+    "lateral_score_z (score test against a lateral misalignment, N(0, 1) when aligned),\n"
     "verdict (ok, saturated, not_constrained, too_noisy, model_mismatch: use s0 only when\n"
     "ok), reason (null when ok), fit_bins, profiles [{stage_position_um, q_m, scale,\n"
     "background, background_sigma, saturated_bins}], targets {NAME: {q_m,\n"
@@ -98,6 +99,7 @@ void write_json(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
         .field("dof", fit.dof)
         .field("chi2_dof", fit.chi2_dof)
         .field("p_value", fit.p_value)
+        .field("lateral_score_z", fit.lateral_score_z)
         .field("verdict", model::to_string(fit.verdict))
         .field("reason", reason_cell(fit))
         .field("fit_bins", std::uint64_t{fit.fit_bins});
@@ -149,6 +151,7 @@ void write_text(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
         {"dof", rounded(fit.dof)},
         {"chi2_dof", rounded(fit.chi2_dof)},
         {"p_value", rounded(fit.p_value)},
+        {"lateral_score_z", rounded(fit.lateral_score_z)},
         {"verdict", std::string(model::to_string(fit.verdict))},
         {"reason", fit.reason.empty() ? "-" : fit.reason},
         {"fit_bins", std::to_string(fit.fit_bins)},

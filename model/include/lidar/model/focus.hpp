@@ -42,18 +42,18 @@
 namespace lidar::model {
 
 class FocusInputError : public std::invalid_argument {
-public:
+  public:
     using std::invalid_argument::invalid_argument;
 };
 
 /// What the estimator knows of the instrument: the receiver, fiber and beam (alignment is
 /// what it assumes: coaxial), the gate kernel and the detector's response and noise law.
 struct FocusInstrument {
-    Scene optics;              ///< the alignment's q is ignored; decentre and tilt are assumed 0
+    Scene optics;  ///< the alignment's q is ignored; decentre and tilt are assumed 0
     Detector detector;
     double pulse_length_m = 0.0;
     double sample_interval_s = 25e-9;
-    int sign = +1;             ///< q = sign * (s - s0) * 1e-6 m; +1 or -1
+    int sign = +1;  ///< q = sign * (s - s0) * 1e-6 m; +1 or -1
 
     /// The instrument of a signal scene (its optics with the alignment reset).
     [[nodiscard]] static FocusInstrument of(const SignalScene& scene, int sign = +1);
@@ -86,38 +86,38 @@ struct FocusOptions {
 
 enum class FocusVerdict : std::uint8_t {
     ok,
-    saturated,            ///< bins in the fit window beyond the detector's linear range
-    not_constrained,      ///< s0 at the edge of the search interval, or no degrees of freedom left
-    too_noisy,            ///< sigma above the limit
-    model_mismatch,       ///< the aligned model cannot explain the data (p-value below the floor)
+    saturated,        ///< bins in the fit window beyond the detector's linear range
+    not_constrained,  ///< s0 at the edge of the search interval, or no degrees of freedom left
+    too_noisy,        ///< sigma above the limit
+    model_mismatch,   ///< the aligned model cannot explain the data (p-value below the floor)
 };
 [[nodiscard]] std::string_view to_string(FocusVerdict verdict) noexcept;
 
 struct FocusProfileFit {
     double stage_position_um = 0.0;
-    double q_m = 0.0;              ///< at the fitted s0
-    double scale = 1.0;            ///< a_k (relative laser energy; 1 for the first profile)
-    double background = 0.0;       ///< b_k per bin, in the profile's units
+    double q_m = 0.0;         ///< at the fitted s0
+    double scale = 1.0;       ///< a_k (relative laser energy; 1 for the first profile)
+    double background = 0.0;  ///< b_k per bin, in the profile's units
     double background_sigma = 0.0;
     std::size_t saturated_bins = 0;
 };
 
 struct FocusFit {
     double s0_um = 0.0;
-    double sigma_um = 0.0;           ///< reported 1-sigma: crb_sigma_um * max(1, sqrt(chi2_dof))
-    double crb_sigma_um = 0.0;       ///< Fisher information at the fit, nuisances eliminated
-    double chi2 = 0.0;               ///< Pearson chi-square at the fit
+    double sigma_um = 0.0;      ///< reported 1-sigma: crb_sigma_um * max(1, sqrt(chi2_dof))
+    double crb_sigma_um = 0.0;  ///< Fisher information at the fit, nuisances eliminated
+    double chi2 = 0.0;          ///< Pearson chi-square at the fit
     double dof = 0.0;
     double chi2_dof = 0.0;
     double p_value = 1.0;
     FocusVerdict verdict = FocusVerdict::ok;
-    std::string reason;              ///< why, for any verdict other than ok
+    std::string reason;  ///< why, for any verdict other than ok
     /// Score test of the aligned model against a small lateral misalignment (N(0, 1) when
     /// aligned; large and positive when the data lose capture as a decentred fiber or a
     /// tilted beam makes them). model_mismatch when its one-sided p-value is below the floor.
     double lateral_score_z = 0.0;
     std::vector<FocusProfileFit> profiles;
-    std::size_t fit_bins = 0;        ///< range bins in the fit window
+    std::size_t fit_bins = 0;  ///< range bins in the fit window
     std::size_t objective_evaluations = 0;
     std::uint64_t eta_evaluations = 0;
 };
@@ -127,7 +127,8 @@ struct FocusFit {
 /// widths and first-bin ranges, finite values (non-negative for photon counting) and
 /// shots >= 1, and unless the options are consistent (windows inside the record, search
 /// interval non-empty).
-[[nodiscard]] FocusFit fit_focus(const FocusInstrument& instrument, std::span<const Profile> profiles,
+[[nodiscard]] FocusFit fit_focus(const FocusInstrument& instrument,
+                                 std::span<const Profile> profiles,
                                  const FocusOptions& options = {});
 
 /// Expected uncertainty (Cramer-Rao bound, micrometres) of s0 for profiles at the given

@@ -27,26 +27,32 @@ namespace lidar::model {
 
 struct MonitorOptions {
     double calibrated_s0_um = 0.0;
-    double drift_threshold_um = 20.0;         ///< drift worth detecting, > 0
-    double typical_sigma_um = 5.0;            ///< sigma of one dither cycle's s0, > 0
-    double cycle_s = 60.0;                    ///< time between fits, > 0
-    double false_alarms_per_hour = 1e-3;      ///< expected false alarms per hour of each detector, in (0, 60]
-    double lateral_excess_sigma = 1.0;        ///< mean lateral score worth detecting (standardised), > 0
+    double drift_threshold_um = 20.0;  ///< drift worth detecting, > 0
+    double typical_sigma_um = 5.0;     ///< sigma of one dither cycle's s0, > 0
+    double cycle_s = 60.0;             ///< time between fits, > 0
+    double false_alarms_per_hour =
+        1e-3;  ///< expected false alarms per hour of each detector, in (0, 60]
+    double lateral_excess_sigma = 1.0;  ///< mean lateral score worth detecting (standardised), > 0
 };
 
 struct MonitorEvent {
-    enum class Kind : std::uint8_t { focus_drift_raised, focus_drift_cleared, lateral_raised, lateral_cleared };
+    enum class Kind : std::uint8_t {
+        focus_drift_raised,
+        focus_drift_cleared,
+        lateral_raised,
+        lateral_cleared
+    };
     Kind kind;
     double time_s;
-    double statistic;      ///< CUSUM value at the decision
+    double statistic;  ///< CUSUM value at the decision
     double threshold;
-    double drift_um;       ///< latest s0 - s0_cal (focus events)
+    double drift_um;  ///< latest s0 - s0_cal (focus events)
     std::string message;
 };
 [[nodiscard]] std::string_view to_string(MonitorEvent::Kind kind) noexcept;
 
 class MisalignmentMonitor {
-public:
+  public:
     explicit MisalignmentMonitor(const MonitorOptions& options);
 
     /// Feeds one dither-cycle fit taken at time t (seconds, increasing). Fits whose verdict
@@ -66,7 +72,7 @@ public:
     /// half a cycle of sampling).
     [[nodiscard]] double detection_delay_s(double drift_um) const noexcept;
 
-private:
+  private:
     MonitorOptions options_;
     double k_drift_;
     double h_drift_;

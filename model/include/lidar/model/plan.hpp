@@ -28,19 +28,19 @@ struct PlanOptions {
     std::uint64_t budget_shots = 200'000;  ///< total over all positions, >= 2 * min_shots
     double s0_guess_um = 0.0;
     int sign = +1;
-    double q_min_m = -2e-3;                ///< candidate offsets [q_min, q_max] step q_step
+    double q_min_m = -2e-3;  ///< candidate offsets [q_min, q_max] step q_step
     double q_max_m = 4e-3;
     double q_step_m = 0.25e-3;
-    std::size_t max_positions = 5;         ///< designs with 2 .. max_positions positions
-    std::uint64_t min_shots = 100;         ///< per position
+    std::size_t max_positions = 5;  ///< designs with 2 .. max_positions positions
+    std::uint64_t min_shots = 100;  ///< per position
 };
 
 struct FocusPlan {
     std::vector<double> positions_um;
     std::vector<std::uint64_t> shots;
-    std::vector<double> q_m;               ///< the offsets the positions put the fiber at, if s0 is the guess
-    double expected_sigma_um = 0.0;        ///< Cramer-Rao bound of the design
-    double instrument_time_s = 0.0;        ///< shots / repetition rate
+    std::vector<double> q_m;  ///< the offsets the positions put the fiber at, if s0 is the guess
+    double expected_sigma_um = 0.0;  ///< Cramer-Rao bound of the design
+    double instrument_time_s = 0.0;  ///< shots / repetition rate
     /// Best bound found with exactly n positions, n = 2 .. max_positions (index n - 2).
     std::vector<double> sigma_by_positions_um;
 };
@@ -51,26 +51,27 @@ struct FocusPlan {
 enum class TargetMode : std::uint8_t {
     infinity,       ///< q = 0
     max_capture,    ///< the q that minimises the altitude of full capture (exact; Eq. 21 beside)
-    dynamic_range,  ///< the largest q <= max-capture q whose signal dynamic range over a window stays below a limit
+    dynamic_range,  ///< the largest q <= max-capture q whose signal dynamic range over a window
+                    ///< stays below a limit
     given_q,        ///< a q the user gives
 };
 [[nodiscard]] std::string_view to_string(TargetMode mode) noexcept;
 
 struct TargetRequest {
     TargetMode mode = TargetMode::infinity;
-    double q_m = 0.0;                  ///< given_q
-    double window_min_m = 100.0;       ///< dynamic_range: altitude window
+    double q_m = 0.0;             ///< given_q
+    double window_min_m = 100.0;  ///< dynamic_range: altitude window
     double window_max_m = 5000.0;
-    double max_dynamic_range = 1e3;    ///< max S / min S over the window, S = eta (1000/z)^2
+    double max_dynamic_range = 1e3;  ///< max S / min S over the window, S = eta (1000/z)^2
 };
 
 struct OperatingPoint {
     TargetMode mode = TargetMode::infinity;
     double q_m = 0.0;
     double stage_position_um = 0.0;
-    std::optional<double> paper_q_m;         ///< Eq. (21) for max_capture
-    std::optional<double> full_capture_m;    ///< lowest altitude with eta = 1 at this q
-    std::optional<double> dynamic_range;     ///< over the request's window (dynamic_range mode)
+    std::optional<double> paper_q_m;       ///< Eq. (21) for max_capture
+    std::optional<double> full_capture_m;  ///< lowest altitude with eta = 1 at this q
+    std::optional<double> dynamic_range;   ///< over the request's window (dynamic_range mode)
 };
 
 /// Throws ParameterError for an invalid request (for example no q meets the dynamic-range
