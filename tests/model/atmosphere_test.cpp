@@ -19,6 +19,8 @@
 
 #include <gtest/gtest.h>
 
+#include "test_support.hpp"
+
 #include <algorithm>
 #include <boost/math/quadrature/gauss_kronrod.hpp>
 #include <cmath>
@@ -33,24 +35,14 @@
 namespace lidar::model {
 namespace {
 
+using test::expect_rejects;
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kEarthRadius = 6356766.0;
 
 // Geometric altitude of a geopotential height (US76 Eq. 18 inverted).
 double geometric_of_geopotential(double H) {
     return kEarthRadius * H / (kEarthRadius - H);
-}
-
-void expect_rejects(const std::string& name, const std::function<void()>& build) {
-    try {
-        build();
-        ADD_FAILURE() << name << ": accepted";
-    } catch (const ParameterError& e) {
-        EXPECT_EQ(e.parameter(), name);
-        const std::string what = e.what();
-        EXPECT_NE(what.find(name + " = "), std::string::npos) << what;
-        EXPECT_NE(what.find("must be"), std::string::npos) << what;
-    }
 }
 
 // integral_0^h f dt by adaptive Gauss-Kronrod (61 points), split at `breaks`.

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "test_support.hpp"
+
 #include <algorithm>
 #include <bit>
 #include <boost/math/quadrature/gauss_kronrod.hpp>
@@ -29,19 +31,9 @@
 namespace lidar::model {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using test::expect_rejects;
 
-void expect_rejects(const std::string& name, const std::function<void()>& build) {
-    try {
-        build();
-        ADD_FAILURE() << name << ": accepted";
-    } catch (const ParameterError& e) {
-        EXPECT_EQ(e.parameter(), name);
-        const std::string what = e.what();
-        EXPECT_NE(what.find(name + " = "), std::string::npos) << what;
-        EXPECT_NE(what.find("must be"), std::string::npos) << what;
-    }
-}
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // The reference scene and its expected profile, computed once for the whole file.
 const SignalScene& reference_scene() {

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cmath>
+#include <functional>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -10,6 +11,20 @@
 #include "lidar/model/parameters.hpp"
 
 namespace lidar::model::test {
+
+// Expects `build` to throw ParameterError naming `name` in both the accessor and the
+// message ("<name> = <value> ... must be <allowed>").
+inline void expect_rejects(const std::string& name, const std::function<void()>& build) {
+    try {
+        build();
+        ADD_FAILURE() << name << ": accepted";
+    } catch (const ParameterError& e) {
+        EXPECT_EQ(e.parameter(), name);
+        const std::string what = e.what();
+        EXPECT_NE(what.find(name + " = "), std::string::npos) << what;
+        EXPECT_NE(what.find("must be"), std::string::npos) << what;
+    }
+}
 
 // Fig. 6 scene with a modified alignment (SI units).
 inline Scene fig6_with(const AlignmentValues& a, BeamProfile profile = BeamProfile::gaussian,

@@ -30,6 +30,7 @@ namespace {
 
 namespace lm = lidar::model;
 
+using lidar::tools_test::help_entry;
 using lidar::tools_test::lines_of;
 using lidar::tools_test::run_tool;
 using lidar::tools_test::ToolRun;
@@ -666,21 +667,6 @@ const std::map<std::string, std::vector<std::string>> kOptions{
                     "--details",     "--format",
                     "--help"}},
 };
-
-// The help entry of an option: the line that starts with "  --name" and the indented lines
-// that continue it (descriptions are wrapped), joined with single spaces.
-std::optional<std::string> help_entry(const std::string& help, const std::string& option) {
-    const auto lines = lines_of(help);
-    for (std::size_t i = 0; i < lines.size(); ++i) {
-        if (lines[i].rfind("  " + option + " ", 0) != 0 && lines[i] != "  " + option) continue;
-        std::string entry = lines[i];
-        for (std::size_t j = i + 1; j < lines.size() && lines[j].rfind("    ", 0) == 0; ++j) {
-            entry += " " + lines[j].substr(lines[j].find_first_not_of(' '));
-        }
-        return entry;
-    }
-    return std::nullopt;
-}
 
 TEST(Help, EveryFormPrintsToStdoutWithStatus0) {
     for (const auto& args :

@@ -37,6 +37,7 @@ namespace {
 namespace lm = lidar::model;
 namespace json = boost::json;
 
+using lidar::tools_test::help_entry;
 using lidar::tools_test::lines_of;
 using lidar::tools_test::run_tool;
 using lidar::tools_test::slurp;
@@ -1083,20 +1084,6 @@ std::vector<std::string> joined(std::initializer_list<std::vector<std::string>> 
     std::vector<std::string> all;
     for (const auto& p : parts) all.insert(all.end(), p.begin(), p.end());
     return all;
-}
-
-// The help entry of an option: its line and the indented lines that continue it.
-std::optional<std::string> help_entry(const std::string& help, const std::string& option) {
-    const auto lines = lines_of(help);
-    for (std::size_t i = 0; i < lines.size(); ++i) {
-        if (lines[i].rfind("  " + option + " ", 0) != 0 && lines[i] != "  " + option) continue;
-        std::string entry = lines[i];
-        for (std::size_t j = i + 1; j < lines.size() && lines[j].rfind("    ", 0) == 0; ++j) {
-            entry += " " + lines[j].substr(lines[j].find_first_not_of(' '));
-        }
-        return entry;
-    }
-    return std::nullopt;
 }
 
 TEST(Help, EveryFocusCommandListsEveryOption) {

@@ -26,6 +26,19 @@ std::vector<std::string> lines_of(const std::string& text) {
     return lines;
 }
 
+std::optional<std::string> help_entry(const std::string& help, const std::string& option) {
+    const auto lines = lines_of(help);
+    for (std::size_t i = 0; i < lines.size(); ++i) {
+        if (lines[i].rfind("  " + option + " ", 0) != 0 && lines[i] != "  " + option) continue;
+        std::string entry = lines[i];
+        for (std::size_t j = i + 1; j < lines.size() && lines[j].rfind("    ", 0) == 0; ++j) {
+            entry += " " + lines[j].substr(lines[j].find_first_not_of(' '));
+        }
+        return entry;
+    }
+    return std::nullopt;
+}
+
 ToolRun run_tool(const std::vector<std::string>& args, const std::string& stdin_path) {
     static int counter = 0;
     const std::string base = ::testing::TempDir() + "lidar_model_cli_" +

@@ -2,6 +2,7 @@
 // stdout and stderr, with stdout and stderr sent to files (no pipes to drain, no deadlock).
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,5 +22,9 @@ struct ToolRun {
 [[nodiscard]] std::string slurp(const std::string& path);
 
 [[nodiscard]] std::vector<std::string> lines_of(const std::string& text);
+
+/// The help entry of an option: the line that starts with "  --name" and the indented
+/// lines that continue it (descriptions are wrapped), joined with single spaces.
+[[nodiscard]] std::optional<std::string> help_entry(const std::string& help, const std::string& option);
 
 }  // namespace lidar::tools_test
