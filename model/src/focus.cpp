@@ -260,9 +260,9 @@ std::vector<double> eliminate(const FisherInputs& in,
             if (!in.use.empty() && in.use[idx] == 0) continue;
             const double mu = in.a[k] * in.h[idx] * in.g[j] + in.b[k];
             const Response& r = in.response[k];
-            const double lambda = std::max(r.phi(mu), 1e-300);
+            const double lambda = r.phi(mu);
             const double var = in.variance.empty() ? lambda : in.variance[idx];
-            if (!(var > 0.0)) continue;
+            if (!(var > 1e-12)) continue;  // an empty bin without background carries nothing
             const double dphi = r.phi_prime(mu);
             const double w = dphi * dphi / var;
             const double dg = in.a[k] * in.h[idx];
@@ -424,27 +424,14 @@ class Nuisances {
                 largest = std::max(largest, std::abs(next - a_[k]) / a_[k]);
                 a_[k] = next;
             }
-            if (largest < 1e-9) {
-                update_g(h);
-                break;
-            }
+            if (largest < 1e-9) break;
         }
+        update_g(h);  // G for the final a, whichever way the loop ended
         return objective(h);
     }
 
     [[nodiscard]] const std::vector<double>& g() const noexcept { return g_; }
     [[nodiscard]] const std::vector<double>& a() const noexcept { return a_; }
-
-    [[nodiscard]] double pearson(std::span<const double> h) const {
-        double chi2 = 0.0;
-        for_each_used([&](std::size_t k, std::size_t j, std::size_t idx) {
-            const double lambda = lambda_at(h, k, j);
-            const double var = d_.poisson ? lambda : d_.variance[idx];
-            const double r = d_.y[idx] - lambda;
-            chi2 += r * r / var;
-        });
-        return chi2;
-    }
 
     [[nodiscard]] double lambda_at(std::span<const double> h, std::size_t k, std::size_t j) const {
         const double mu = a_[k] * h[k * d_.J + j] * g_[j] + d_.b[k];
@@ -461,9 +448,6 @@ class Nuisances {
             }
         }
     }
-
-    // Minimum true count kept positive in Poisson bins.
-    [[nodiscard]] double floor_mu(std::size_t k) const { return 1e-9 + 1e-6 * d_.b[k]; }
 
     void initialise(std::span<const double> h) {
         started_ = true;
@@ -506,21 +490,14 @@ class Nuisances {
         return sum;
     }
 
-    // G_j for the current a: Fisher scoring per bin. Photon counting keeps every true
-    // count above a small floor (the lower bound on G_j depends on a, so it is re-applied
-    // before the iteration).
+    // G_j for the current a: Fisher scoring per bin, bounded below by 0 (a return is never
+    // negative). At the bound the bin carries no information on s0 or a (their derivatives
+    // are proportional to G_j), so the eliminations need no special case, and every true
+    // count stays at or above the background.
     void update_g(std::span<const double> h) {
         for (std::size_t j = 0; j < d_.J; ++j) {
-            double lower = -std::numeric_limits<double>::infinity();
-            if (d_.poisson) {
-                for (std::size_t k = 0; k < d_.K; ++k) {
-                    const std::size_t idx = k * d_.J + j;
-                    const double dg = a_[k] * h[idx];
-                    if (d_.use[idx] != 0 && dg > 0.0)
-                        lower = std::max(lower, (floor_mu(k) - d_.b[k]) / dg);
-                }
-                g_[j] = std::max(g_[j], lower);
-            }
+            const double lower = 0.0;
+            g_[j] = std::max(g_[j], lower);
             for (int it = 0; it < 30; ++it) {
                 double score = 0.0;
                 double info = 0.0;
@@ -539,7 +516,7 @@ class Nuisances {
                 }
                 if (!(info > 0.0)) break;
                 double next = g_[j] + score / info;
-                if (next < lower) next = 0.5 * (g_[j] + lower);
+                if (next < lower) next = lower;
                 const bool small = std::abs(next - g_[j]) <= 1e-10 * std::max(1.0, std::abs(next));
                 g_[j] = next;
                 if (small) break;
@@ -605,12 +582,34 @@ Windows choose_windows(const FocusInstrument& inst, const Profile& p, const Focu
 void validate(const FocusInstrument& inst, std::span<const Profile> profiles,
               const FocusOptions& o) {
     if (inst.sign != 1 && inst.sign != -1) input_error("sign must be +1 or -1");
+    if (!(std::isfinite(inst.sample_interval_s) && inst.sample_interval_s > 0.0)) {
+        input_error("instrument: sample_interval_s must be finite and > 0");
+    }
+    if (!(std::isfinite(inst.pulse_length_m) && inst.pulse_length_m >= 0.0)) {
+        input_error("instrument: pulse_length_m must be finite and >= 0");
+    }
+    for (const auto& [name, value] : {std::pair{"background_from_m", o.background_from_m},
+                                      std::pair{"fit_min_range_m", o.fit_min_range_m},
+                                      std::pair{"fit_max_range_m", o.fit_max_range_m}}) {
+        if (!(std::isfinite(value) && value >= 0.0)) {
+            input_error(std::string(name) + " must be finite and >= 0 (0: automatic)");
+        }
+    }
+    if (!std::isfinite(o.search_min_um) || !std::isfinite(o.search_max_um)) {
+        input_error("search interval: search_min_um and search_max_um must be finite");
+    }
     if (profiles.size() < 2)
         input_error("at least two profiles are needed, got " + std::to_string(profiles.size()));
     const DetectorKind kind = std::holds_alternative<PhotonCountingDetector>(inst.detector)
                                   ? DetectorKind::photon_counting
                                   : DetectorKind::analog;
     const Profile& first = profiles.front();
+    const double expected_dz = 0.5 * kSpeedOfLight_m_per_s * inst.sample_interval_s;
+    if (!(std::abs(first.bin_width_m - expected_dz) <= 1e-6 * expected_dz)) {
+        input_error("profile 0: bin width " + std::to_string(first.bin_width_m) +
+                    " m differs from c dt/2 = " + std::to_string(expected_dz) +
+                    " m of the instrument's sample interval");
+    }
     for (std::size_t k = 0; k < profiles.size(); ++k) {
         const Profile& p = profiles[k];
         const std::string name = "profile " + std::to_string(k);
@@ -898,6 +897,8 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     std::vector<double> h_plus(K * J);
     std::vector<double> h_minus(K * J);
     std::vector<double> h_centre(K * J);
+    double stencil_h = hstep;    // the step of the stencil in h_plus, h_minus
+    bool minimum_found = false;  // the last stencil had positive curvature
     for (int it = 0; it < 8; ++it) {
         const double dp = fine(s_hat + hstep);
         h_plus = h;
@@ -905,9 +906,11 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
         h_minus = h;
         const double d0 = fine(s_hat);
         h_centre = h;
+        stencil_h = hstep;
         const double curv = (dp - 2.0 * d0 + dm) / (hstep * hstep);
         const double slope = (dp - dm) / (2.0 * hstep);
-        if (!(curv > 0.0) || !std::isfinite(curv)) {
+        minimum_found = curv > 0.0 && std::isfinite(curv);
+        if (!minimum_found) {
             hstep *= 4.0;  // flat or noisy at this scale: look wider
             if (hstep > step) break;
             continue;
@@ -936,13 +939,13 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
             h_minus = h;
             fine(s_hat);
             h_centre = h;
+            stencil_h = hstep;
         }
     }
     const std::vector<double> g_fit = nuisances.g();
     const std::vector<double> a_fit = nuisances.a();
-    const double chi2 = nuisances.pearson(h_centre);
     std::vector<double> dh(K * J);
-    for (std::size_t i = 0; i < K * J; ++i) dh[i] = (h_plus[i] - h_minus[i]) / (2.0 * hstep);
+    for (std::size_t i = 0; i < K * J; ++i) dh[i] = (h_plus[i] - h_minus[i]) / (2.0 * stencil_h);
 
     detail::FisherInputs fi;
     fi.profiles = K;
@@ -1012,21 +1015,37 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
         }
     }
 
-    std::size_t used = 0;
-    std::size_t bins_with_data = 0;
+    // Goodness of fit: Pearson's chi-square over the bins whose expected net signal is at
+    // least 5 counts in every profile (photon counting; every bin for analog), where it
+    // follows its chi-square law. Background-dominated bins would not: their G sits at or
+    // near its bound of 0 (a return is never negative), and few counts make the Pearson
+    // terms wider than chi-square. Each bin has m - 1 degrees of freedom (its G); a and s0
+    // take K more.
+    double chi2 = 0.0;
+    double gof_points = 0.0;
+    double gof_bins = 0.0;
     for (std::size_t j = 0; j < J; ++j) {
-        std::size_t m = 0;
-        for (std::size_t k = 0; k < K; ++k) m += d.use[k * J + j];
-        if (m > 0) {
-            used += m;
-            ++bins_with_data;
+        double c = 0.0;
+        double m = 0.0;
+        bool enough = true;
+        for (std::size_t k = 0; k < K; ++k) {
+            const std::size_t idx = k * J + j;
+            if (d.use[idx] == 0) continue;
+            const double lambda = nuisances.lambda_at(h_centre, k, j);
+            if (poisson && lambda - d.response[k].phi(d.b[k]) < 5.0) enough = false;
+            const double var = poisson ? lambda : d.variance[idx];
+            c += (d.y[idx] - lambda) * (d.y[idx] - lambda) / var;
+            m += 1.0;
         }
+        if (!enough || m < 2.0) continue;
+        chi2 += c;
+        gof_points += m;
+        gof_bins += 1.0;
     }
     out.s0_um = s_hat;
     out.fit_bins = J;
     out.chi2 = chi2;
-    out.dof = static_cast<double>(used) - static_cast<double>(bins_with_data) -
-              static_cast<double>(K - 1) - 1.0;
+    out.dof = gof_points - gof_bins - static_cast<double>(K);
     out.chi2_dof = out.dof > 0.0 ? chi2 / out.dof : 0.0;
     out.p_value = out.dof > 0.0 ? boost::math::gamma_q(0.5 * out.dof, 0.5 * chi2) : 0.0;
     out.crb_sigma_um = info > 0.0 ? 1.0 / std::sqrt(info) : inf;
@@ -1037,7 +1056,8 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     }
 
     // Verdicts, the most fundamental first.
-    const double edge = 2.0 * step;
+    const double edge = step;  // one coarse step (250 um by default) from either end
+    out.at_search_edge = s_hat - s_lo < edge || s_hi - s_hat < edge;
     if (saturated > 0) {
         out.verdict = FocusVerdict::saturated;
         out.reason = std::to_string(saturated) +
@@ -1045,7 +1065,10 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     } else if (!(out.dof > 0.0) || !std::isfinite(out.crb_sigma_um)) {
         out.verdict = FocusVerdict::not_constrained;
         out.reason = "the data do not constrain s0 (no degrees of freedom or zero information)";
-    } else if (s_hat - s_lo < edge || s_hi - s_hat < edge) {
+    } else if (!minimum_found) {
+        out.verdict = FocusVerdict::not_constrained;
+        out.reason = "no minimum of the objective found near s0 = " + std::to_string(s_hat) + " um";
+    } else if (out.at_search_edge) {
         out.verdict = FocusVerdict::not_constrained;
         out.reason = "s0 lies at the edge of the search interval [" + std::to_string(s_lo) + ", " +
                      std::to_string(s_hi) + "] um";

@@ -92,6 +92,20 @@ double MisalignmentMonitor::detection_delay_s(double drift_um) const noexcept {
 
 std::vector<MonitorEvent> MisalignmentMonitor::update(const FocusFit& fit, double time_s) {
     std::vector<MonitorEvent> events;
+    // A fit whose s0 ran to the edge of its search interval means a drift larger than the
+    // interval allows (a knock, a slipped stage): that is itself the alarm.
+    if (fit.at_search_edge && fit.verdict == FocusVerdict::not_constrained) {
+        if (!drift_alarm_) {
+            drift_alarm_ = true;
+            const double drift = fit.s0_um - options_.calibrated_s0_um;
+            events.push_back(
+                {MonitorEvent::Kind::focus_drift_raised, time_s,
+                 std::numeric_limits<double>::infinity(), h_drift_, drift,
+                 "focus drift beyond the dither fit's search interval: |s0 - s0_cal| >= " +
+                     std::to_string(std::abs(drift)) + " um"});
+        }
+        return events;
+    }
     const bool informative =
         fit.verdict == FocusVerdict::ok || fit.verdict == FocusVerdict::model_mismatch;
     if (!informative || !(fit.dof > 0.0)) return events;

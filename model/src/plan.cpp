@@ -215,6 +215,8 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     shapes.reserve(cand_q.size());
     for (const double q : cand_q) shapes.push_back(fisher.shape(q));
     const std::size_t C = cand_q.size();
+    require(C >= 2, "plan.q_step_m", o.q_step_m,
+            "small enough for at least two candidates in [q_min_m, q_max_m]");
 
     FocusPlan best;
     best.expected_sigma_um = std::numeric_limits<double>::infinity();

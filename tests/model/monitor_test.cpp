@@ -111,6 +111,22 @@ TEST(Monitor, UninformativeFitsAreSkipped) {
     EXPECT_FALSE(m.lateral_alarm());
 }
 
+TEST(Monitor, AFitAtTheSearchEdgeIsADriftAlarmAtOnce) {
+    // A knock larger than the dither fit's search interval: s0 runs to the interval's end.
+    MonitorOptions o;
+    o.calibrated_s0_um = 100.0;
+    MisalignmentMonitor m(o);
+    FocusFit edge = fit_with(1100.0, 5.0, 1000.0, 1000.0);
+    edge.verdict = FocusVerdict::not_constrained;
+    edge.at_search_edge = true;
+    const auto events = m.update(edge, 60.0);
+    ASSERT_EQ(events.size(), 1U);
+    EXPECT_EQ(events[0].kind, MonitorEvent::Kind::focus_drift_raised);
+    EXPECT_DOUBLE_EQ(events[0].drift_um, 1000.0);
+    EXPECT_TRUE(m.focus_drift_alarm());
+    EXPECT_TRUE(m.update(edge, 120.0).empty());  // raised once
+}
+
 TEST(Monitor, RejectsBadOptions) {
     MonitorOptions o;
     o.cycle_s = 0.0;

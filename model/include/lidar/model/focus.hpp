@@ -15,7 +15,7 @@
 // Fit. Photon counting: Poisson likelihood (deviance); analog: Gaussian with the variance
 // law of the detector (electronic part measured in the background window). For each trial
 // s0 the nuisances (G_i, a_k) are solved by Fisher scoring; s0 minimises the profiled
-// objective: a coarse scan over the search interval, then Brent's method. sigma is the
+// objective: a coarse scan over the search interval, then Newton steps. sigma is the
 // Cramer-Rao bound at the fit (Fisher information with every nuisance eliminated),
 // scaled by sqrt(chi2/dof) when that exceeds 1.
 // Verdicts say when the number must not be used: saturated data, a fit that the model
@@ -111,6 +111,8 @@ struct FocusFit {
     double chi2_dof = 0.0;
     double p_value = 1.0;
     FocusVerdict verdict = FocusVerdict::ok;
+    /// s0 lies within one coarse step of the search interval's end: the truth may lie beyond.
+    bool at_search_edge = false;
     std::string reason;  ///< why, for any verdict other than ok
     /// Score test of the aligned model against a small lateral misalignment (N(0, 1) when
     /// aligned; large and positive when the data lose capture as a decentred fiber or a

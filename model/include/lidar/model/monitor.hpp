@@ -55,10 +55,11 @@ class MisalignmentMonitor {
   public:
     explicit MisalignmentMonitor(const MonitorOptions& options);
 
-    /// Feeds one dither-cycle fit taken at time t (seconds, increasing). Fits whose verdict
-    /// is saturated, not_constrained or too_noisy carry no information and are skipped;
-    /// model_mismatch fits feed the lateral detector only. Returns the events this
-    /// update raised or cleared.
+    /// Feeds one dither-cycle fit taken at time t (seconds, increasing). A fit whose s0 ran
+    /// to the edge of its search interval raises the drift alarm at once (the drift exceeds
+    /// what the interval allows). Other fits whose verdict is saturated, not_constrained or
+    /// too_noisy carry no information and are skipped; model_mismatch fits feed the lateral
+    /// detector only. Returns the events this update raised or cleared.
     std::vector<MonitorEvent> update(const FocusFit& fit, double time_s);
 
     [[nodiscard]] bool focus_drift_alarm() const noexcept { return drift_alarm_; }
@@ -66,7 +67,8 @@ class MisalignmentMonitor {
     [[nodiscard]] double drift_threshold_h() const noexcept { return h_drift_; }
     [[nodiscard]] double lateral_threshold_h() const noexcept { return h_lateral_; }
 
-    /// Stated false-alarm probability per hour of each detector (Siegmund).
+    /// Stated probability of at least one false alarm of the focus-drift detector in an hour
+    /// (Siegmund's run length, Poisson arrivals: 1 - exp(-rate)).
     [[nodiscard]] double false_alarm_probability_per_hour() const noexcept;
     /// Stated mean delay (seconds) to detect a step drift of `drift_um` (Siegmund, plus
     /// half a cycle of sampling).
