@@ -31,7 +31,13 @@ class ShapeModel {
     bool shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
                std::uint64_t& evaluations) const;
 
-    [[nodiscard]] const std::vector<std::size_t>& bins() const noexcept { return bins_; }
+    /// integral of K/z^2 over bin j's gate kernel (closed form), and the kernel's centroid.
+    [[nodiscard]] double inverse_square_mass(std::size_t j) const noexcept {
+        return inverse_square_mass_[j];
+    }
+    [[nodiscard]] double kernel_centroid_m(std::size_t j) const noexcept {
+        return kernels_[j].centroid();
+    }
     [[nodiscard]] double max_abs_q_m() const noexcept;
 
   private:

@@ -55,18 +55,10 @@ class ExpectedFisher {
         const Atmosphere& atm = scene.atmosphere();
         g1_.resize(bins_.size());
         for (std::size_t j = 0; j < bins_.size(); ++j) {
-            // beta T^2 at the kernel centroid (smooth across a bin) times the closed-form
-            // integral of K/z^2 over the kernel's linear pieces.
-            const detail::GateKernel k(smp.bin_start_m(bins_[j]), smp.bin_width_m(),
-                                       inst.pulse_length_m);
-            double mass = 0.0;
-            for (const auto& p : k.pieces()) {
-                if (!(p.b > p.a)) continue;
-                const double s = (p.wb - p.wa) / (p.b - p.a);
-                const double c0 = p.wa - s * p.a;
-                mass += c0 * (1.0 / p.a - 1.0 / p.b) + s * std::log(p.b / p.a);
-            }
-            const double z = k.centroid();
+            // beta T^2 at the kernel centroid (smooth across a bin) times the integral of
+            // K/z^2, both from the estimator's own shape model.
+            const double mass = model_->inverse_square_mass(j);
+            const double z = model_->kernel_centroid_m(j);
             g1_[j] = c * atm.backscatter_per_m_sr(z) * atm.two_way_transmission(z) * mass;
         }
         bg_pe_ = scene.background_rate_hz() * smp.sample_interval_s();

@@ -1,11 +1,13 @@
 #include "lidar/model/parameters.hpp"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <string>
 
-#include <gtest/gtest.h>
+#include "test_support.hpp"
 
 namespace lidar::model {
 namespace {
@@ -13,18 +15,9 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Expects construction to throw ParameterError naming `name` in both the accessor and
-// the message, with the allowed range written out.
+// Construction throws ParameterError naming `name`, with the allowed range written out.
 void expect_rejects(const std::string& name, const std::function<void()>& build) {
-    try {
-        build();
-        ADD_FAILURE() << name << ": accepted";
-    } catch (const ParameterError& e) {
-        EXPECT_EQ(e.parameter(), name);
-        const std::string what = e.what();
-        EXPECT_NE(what.find(name + " = "), std::string::npos) << what;
-        EXPECT_NE(what.find("must be finite and in"), std::string::npos) << what;
-    }
+    test::expect_rejects(name, build, "must be finite and in");
 }
 
 TEST(Parameters, AcceptsThePaperScene) {

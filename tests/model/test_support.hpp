@@ -1,11 +1,11 @@
 // Shared helpers for the model tests: reference comparisons with stated tolerances.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <functional>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "lidar/model/efficiency.hpp"
 #include "lidar/model/parameters.hpp"
@@ -13,8 +13,9 @@
 namespace lidar::model::test {
 
 // Expects `build` to throw ParameterError naming `name` in both the accessor and the
-// message ("<name> = <value> ... must be <allowed>").
-inline void expect_rejects(const std::string& name, const std::function<void()>& build) {
+// message ("<name> = <value> ... <allowed>", `allowed` its expected start).
+inline void expect_rejects(const std::string& name, const std::function<void()>& build,
+                           const std::string& allowed = "must be") {
     try {
         build();
         ADD_FAILURE() << name << ": accepted";
@@ -22,7 +23,7 @@ inline void expect_rejects(const std::string& name, const std::function<void()>&
         EXPECT_EQ(e.parameter(), name);
         const std::string what = e.what();
         EXPECT_NE(what.find(name + " = "), std::string::npos) << what;
-        EXPECT_NE(what.find("must be"), std::string::npos) << what;
+        EXPECT_NE(what.find(allowed), std::string::npos) << what;
     }
 }
 
@@ -52,9 +53,9 @@ inline ::testing::AssertionResult within_requested_tolerance(const Scene& scene,
                << "not converged at z = " << z << ", estimate " << r.error_estimate;
     }
     if (err > tol) {
-        return ::testing::AssertionFailure() << "z = " << z << ": |eta - ref| = " << err
-                                             << " exceeds tol " << tol << " (eta " << r.eta
-                                             << ", ref " << truth << ")";
+        return ::testing::AssertionFailure()
+               << "z = " << z << ": |eta - ref| = " << err << " exceeds tol " << tol << " (eta "
+               << r.eta << ", ref " << truth << ")";
     }
     // Honest estimate: never below the true error (allow 4 ulp of eta for the reference's
     // own conversion to double).
