@@ -1,8 +1,10 @@
 // to_json and type_name (message.hpp).
+#include <algorithm>
 #include <array>
 #include <boost/json.hpp>
 #include <charconv>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "lidar/proto/message.hpp"
@@ -12,110 +14,159 @@ namespace {
 
 namespace json = boost::json;
 
-void append_double(std::string& out, double d) {
+// Appends to a std::string through a pointer into storage grown ahead of the writes:
+// std::string's push_back and append check and grow on every call, and they are most of the
+// time of writing a reply that way. The string holds the written bytes again on destruction.
+class Writer {
+  public:
+    explicit Writer(std::string& out) : out_(out), used_(out.size()) {}
+    ~Writer() { out_.resize(used_); }
+    Writer(const Writer&) = delete;
+    Writer& operator=(const Writer&) = delete;
+
+    // Room for n more bytes; commit() what was written there.
+    char* room(std::size_t n) {
+        if (out_.size() - used_ < n) grow(n);
+        return out_.data() + used_;
+    }
+    void commit(std::size_t n) noexcept { used_ += n; }
+
+    void put(char c) {
+        *room(1) = c;
+        commit(1);
+    }
+    void put(std::string_view text) {
+        if (text.empty()) return;
+        std::memcpy(room(text.size()), text.data(), text.size());
+        commit(text.size());
+    }
+
+  private:
+    // Out of line: the writes above stay small enough to be inlined.
+    [[gnu::noinline]] void grow(std::size_t n) {
+        out_.resize(std::max(2 * out_.size(), used_ + n + 256));
+    }
+
+    std::string& out_;
+    std::size_t used_;
+};
+
+void write_double(Writer& w, double d) {
     if (!std::isfinite(d)) {
-        out += "null";
+        w.put("null");
         return;
     }
-    std::array<char, 32> buf{};
-    const auto [ptr, ec] = std::to_chars(buf.data(), buf.data() + buf.size(), d);
-    const std::string_view text(buf.data(), static_cast<std::size_t>(ptr - buf.data()));
-    out += text;
+    constexpr std::size_t kMax = 32;
+    char* begin = w.room(kMax);
+    const auto [end, ec] = std::to_chars(begin, begin + kMax, d);
+    const std::string_view text(begin, static_cast<std::size_t>(end - begin));
+    w.commit(text.size());
     // Keep the number a double when read back: "100" would come back as an integer.
-    if (text.find_first_of(".eE") == std::string_view::npos) out += ".0";
-}
-
-// A JSON string literal, escaped in place (no temporary strings: a status reply has dozens
-// of keys). Bytes >= 0x80 pass through: the API's text is UTF-8 and parse_message checks it.
-void append_string(std::string& out, std::string_view s) {
-    out += '"';
-    for (const char ch : s) {
-        const auto c = static_cast<unsigned char>(ch);
-        switch (c) {
-            case '"':
-                out += "\\\"";
-                break;
-            case '\\':
-                out += "\\\\";
-                break;
-            case '\n':
-                out += "\\n";
-                break;
-            case '\r':
-                out += "\\r";
-                break;
-            case '\t':
-                out += "\\t";
-                break;
-            case '\b':
-                out += "\\b";
-                break;
-            case '\f':
-                out += "\\f";
-                break;
-            default:
-                if (c < 0x20) {
-                    static constexpr char kHex[] = "0123456789abcdef";
-                    out += "\\u00";
-                    out += kHex[c >> 4];
-                    out += kHex[c & 0xF];
-                } else {
-                    out += ch;
-                }
-        }
-    }
-    out += '"';
+    if (text.find_first_of(".eE") == std::string_view::npos) w.put(".0");
 }
 
 template <class Int>
-void append_integer(std::string& out, Int value) {
-    std::array<char, 24> buf{};
-    const auto [ptr, ec] = std::to_chars(buf.data(), buf.data() + buf.size(), value);
-    out.append(buf.data(), static_cast<std::size_t>(ptr - buf.data()));
+void write_integer(Writer& w, Int value) {
+    constexpr std::size_t kMax = 24;
+    char* begin = w.room(kMax);
+    const auto [end, ec] = std::to_chars(begin, begin + kMax, value);
+    w.commit(static_cast<std::size_t>(end - begin));
 }
 
-void append_value(std::string& out, const json::value& v) {
+// A JSON string literal, escaped in place. Runs of bytes that need no escape are copied in
+// one piece (a status reply is mostly such runs). Bytes >= 0x80 pass through: the API's text
+// is UTF-8 and parse_message checks it.
+constexpr std::array<bool, 256> kNeedsEscape = [] {
+    std::array<bool, 256> table{};
+    for (std::size_t c = 0; c < 0x20; ++c) table[c] = true;
+    table['"'] = true;
+    table['\\'] = true;
+    return table;
+}();
+
+void write_string(Writer& w, std::string_view s) {
+    w.put('"');
+    std::size_t run = 0;  // start of the bytes not yet copied
+    for (std::size_t i = 0; i < s.size(); ++i) {
+        const auto c = static_cast<unsigned char>(s[i]);
+        if (!kNeedsEscape[c]) continue;
+        w.put(s.substr(run, i - run));
+        run = i + 1;
+        switch (c) {
+            case '"':
+                w.put("\\\"");
+                break;
+            case '\\':
+                w.put("\\\\");
+                break;
+            case '\n':
+                w.put("\\n");
+                break;
+            case '\r':
+                w.put("\\r");
+                break;
+            case '\t':
+                w.put("\\t");
+                break;
+            case '\b':
+                w.put("\\b");
+                break;
+            case '\f':
+                w.put("\\f");
+                break;
+            default: {
+                static constexpr char kHex[] = "0123456789abcdef";
+                const char escape[] = {'\\', 'u', '0', '0', kHex[c >> 4], kHex[c & 0xF]};
+                w.put(std::string_view(escape, sizeof escape));
+            }
+        }
+    }
+    w.put(s.substr(run));
+    w.put('"');
+}
+
+void write_value(Writer& w, const json::value& v) {
     switch (v.kind()) {
         case json::kind::null:
-            out += "null";
+            w.put("null");
             return;
         case json::kind::bool_:
-            out += v.get_bool() ? "true" : "false";
+            w.put(v.get_bool() ? std::string_view("true") : std::string_view("false"));
             return;
         case json::kind::int64:
-            append_integer(out, v.get_int64());
+            write_integer(w, v.get_int64());
             return;
         case json::kind::uint64:
-            append_integer(out, v.get_uint64());
+            write_integer(w, v.get_uint64());
             return;
         case json::kind::double_:
-            append_double(out, v.get_double());
+            write_double(w, v.get_double());
             return;
         case json::kind::string:
-            append_string(out, std::string_view(v.get_string()));
+            write_string(w, std::string_view(v.get_string()));
             return;
         case json::kind::array: {
-            out += '[';
+            w.put('[');
             bool first = true;
             for (const json::value& item : v.get_array()) {
-                if (!first) out += ',';
+                if (!first) w.put(',');
                 first = false;
-                append_value(out, item);
+                write_value(w, item);
             }
-            out += ']';
+            w.put(']');
             return;
         }
         case json::kind::object: {
-            out += '{';
+            w.put('{');
             bool first = true;
             for (const json::key_value_pair& kv : v.get_object()) {
-                if (!first) out += ',';
+                if (!first) w.put(',');
                 first = false;
-                append_string(out, std::string_view(kv.key()));
-                out += ':';
-                append_value(out, kv.value());
+                write_string(w, std::string_view(kv.key()));
+                w.put(':');
+                write_value(w, kv.value());
             }
-            out += '}';
+            w.put('}');
             return;
         }
     }
@@ -123,9 +174,19 @@ void append_value(std::string& out, const json::value& v) {
 
 }  // namespace
 
+void append_json(std::string& out, const json::value& value) {
+    Writer w(out);
+    write_value(w, value);
+}
+
+void append_json_string(std::string& out, std::string_view text) {
+    Writer w(out);
+    write_string(w, text);
+}
+
 std::string to_json(const json::value& value) {
     std::string out;
-    append_value(out, value);
+    append_json(out, value);
     return out;
 }
 

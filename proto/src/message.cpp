@@ -103,25 +103,9 @@ ParsedMessage parse_response(const json::object& o) {
     return r;
 }
 
-json::object envelope() {
-    json::object o;
-    o["jsonrpc"] = "2.0";
-    return o;
-}
-
-std::string line_of(const json::object& o) {
-    std::string line = to_json(o);
-    line += '\n';
-    return line;
-}
-
-json::object error_member(int code, std::string message, std::optional<json::value> data) {
-    json::object e;
-    e["code"] = code;
-    e["message"] = std::move(message);
-    if (data) e["data"] = std::move(*data);
-    return e;
-}
+// The lines are written as text in one buffer: no envelope object, no copy of the result
+// (the reply to status.get is written for every request of every client).
+constexpr std::string_view kHeader = "{\"jsonrpc\":\"2.0\"";
 
 }  // namespace
 
@@ -133,7 +117,10 @@ ParsedMessage parse_message(std::string_view line) {
         return failure(kParseError, "malformed JSON: empty message");
     }
 
-    json::stream_parser parser;
+    // The parser's working stack lives in this buffer (requests are shallow); only the
+    // value tree is allocated.
+    unsigned char scratch[512];
+    json::stream_parser parser(json::storage_ptr(), json::parse_options(), scratch);
     json::error_code ec;
     const std::size_t used = parser.write_some(line.data(), line.size(), ec);
     if (ec) {
@@ -206,42 +193,65 @@ ParsedMessage parse_message(std::string_view line) {
     return Request{*id, std::move(name), std::move(params)};
 }
 
-std::string result_line(const json::value& id, json::value result) {
-    json::object o = envelope();
-    o["id"] = id;
-    o["result"] = std::move(result);
-    return line_of(o);
+std::string result_line(const json::value& id, const json::value& result) {
+    std::string line(kHeader);
+    line += ",\"id\":";
+    append_json(line, id);
+    line += ",\"result\":";
+    append_json(line, result);
+    line += "}\n";
+    return line;
 }
 
 std::string error_line(const json::value& id, int code, std::string message,
                        std::optional<json::value> data) {
-    json::object o = envelope();
-    o["id"] = id;
-    o["error"] = error_member(code, std::move(message), std::move(data));
-    return line_of(o);
+    std::string line(kHeader);
+    line += ",\"id\":";
+    append_json(line, id);
+    line += ",\"error\":{\"code\":";
+    line += std::to_string(code);
+    line += ",\"message\":";
+    append_json_string(line, message);
+    if (data) {
+        line += ",\"data\":";
+        append_json(line, *data);
+    }
+    line += "}}\n";
+    return line;
 }
 
 std::string error_line(const json::value& id, const RpcError& error) {
     return error_line(id, error.code, error.message, error.data);
 }
 
-std::string notification_line(std::string_view method, json::value params) {
-    json::object o = envelope();
-    o["method"] = method;
-    o["params"] = std::move(params);
-    return line_of(o);
+std::string notification_line(std::string_view method, const json::value& params) {
+    std::string line(kHeader);
+    line += ",\"method\":";
+    append_json_string(line, method);
+    line += ",\"params\":";
+    append_json(line, params);
+    line += "}\n";
+    return line;
 }
 
-std::string request_line(const json::value& id, std::string_view method, json::value params) {
-    json::object o = envelope();
-    o["id"] = id;
-    o["method"] = method;
-    if (!params.is_null()) o["params"] = std::move(params);
-    return line_of(o);
+std::string request_line(const json::value& id, std::string_view method,
+                         const json::value& params) {
+    std::string line(kHeader);
+    line += ",\"id\":";
+    append_json(line, id);
+    line += ",\"method\":";
+    append_json_string(line, method);
+    if (!params.is_null()) {
+        line += ",\"params\":";
+        append_json(line, params);
+    }
+    line += "}\n";
+    return line;
 }
 
-json::object error_object(const std::error_code& code, std::string_view message) {
-    json::object o;
+json::object error_object(const std::error_code& code, std::string_view message,
+                          json::storage_ptr sp) {
+    json::object o(3, std::move(sp));
     o["message"] = message;
     o["category"] = code.category().name();
     o["code"] = code.value();

@@ -110,6 +110,46 @@ TEST(Codec, NumbersAreWrittenReadablyAndReadBackExactly) {
     EXPECT_EQ(to_json(json::value("a\nb\"c")), R"("a\nb\"c")");
 }
 
+TEST(Codec, EveryByteIsEscapedAsJsonRequiresAndReadsBack) {
+    std::string all;
+    for (int c = 1; c < 0x80; ++c) all += static_cast<char>(c);
+    all += "\xC3\xA9\xE2\x82\xAC";  // UTF-8 passes through
+    const std::string text = to_json(json::value(all));
+    EXPECT_EQ(text.find('\n'), std::string::npos);
+    EXPECT_THAT(text, HasSubstr(R"(\u0001\u0002)"));
+    EXPECT_THAT(text, HasSubstr(R"(\b\t\n\u000b\f\r)"));
+    EXPECT_THAT(text, HasSubstr(R"( !\"#)"));
+    EXPECT_THAT(text, HasSubstr(R"([\\])"));
+    EXPECT_EQ(json::parse(text), json::value(all));
+    // Escapes at either end of a string, and strings with nothing else.
+    EXPECT_EQ(to_json(json::value("\"")), R"("\"")");
+    EXPECT_EQ(to_json(json::value("\\x\\")), R"("\\x\\")");
+    EXPECT_EQ(to_json(json::value("")), R"("")");
+}
+
+TEST(Codec, LargeValuesAndAppendingKeepEveryByte) {
+    // Far more than the writer's first allocation, with escapes spread through it.
+    json::object big;
+    for (int i = 0; i < 500; ++i)
+        big["key " + std::to_string(i)] = json::array{i, i * 0.25, std::string(static_cast<std::size_t>(i % 40), 'x') + "\t"};
+    const std::string text = to_json(big);
+    EXPECT_GT(text.size(), 20'000U);
+    EXPECT_EQ(json::parse(text), json::value(big));
+
+    std::string out = "prefix ";
+    append_json(out, json::value({{"a", 1}}));
+    append_json_string(out, "q\"");
+    EXPECT_EQ(out, R"(prefix {"a":1}"q\"")");
+
+    // The longest doubles and integers are written whole.
+    const json::value extremes = {-2.2250738585072014e-308, -1.7976931348623157e308,
+                                  std::numeric_limits<std::int64_t>::min(),
+                                  std::numeric_limits<std::uint64_t>::max()};
+    EXPECT_EQ(to_json(extremes),
+              "[-2.2250738585072014e-308,-1.7976931348623157e+308,-9223372036854775808,"
+              "18446744073709551615]");
+}
+
 TEST(Codec, TrailingCarriageReturnAndWhitespaceAreAccepted) {
     EXPECT_EQ(
         as<Request>(parse_message("  {\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"m\"} \r")).method,

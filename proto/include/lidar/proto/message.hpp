@@ -64,7 +64,8 @@ using ParsedMessage = std::variant<Request, Notification, Response, ParseFailure
 [[nodiscard]] ParsedMessage parse_message(std::string_view line);
 
 /// `{"jsonrpc":"2.0","id":ID,"result":RESULT}\n`.
-[[nodiscard]] std::string result_line(const boost::json::value& id, boost::json::value result);
+[[nodiscard]] std::string result_line(const boost::json::value& id,
+                                      const boost::json::value& result);
 
 /// `{"jsonrpc":"2.0","id":ID,"error":{"code","message","data"?}}\n`. id null when the
 /// request's id is unknown.
@@ -73,17 +74,19 @@ using ParsedMessage = std::variant<Request, Notification, Response, ParseFailure
 [[nodiscard]] std::string error_line(const boost::json::value& id, const RpcError& error);
 
 /// `{"jsonrpc":"2.0","method":METHOD,"params":PARAMS}\n` (server to client).
-[[nodiscard]] std::string notification_line(std::string_view method, boost::json::value params);
+[[nodiscard]] std::string notification_line(std::string_view method,
+                                            const boost::json::value& params);
 
 /// `{"jsonrpc":"2.0","id":ID,"method":METHOD,"params":PARAMS}\n`; params omitted when null.
 [[nodiscard]] std::string request_line(const boost::json::value& id, std::string_view method,
-                                       boost::json::value params);
+                                       const boost::json::value& params);
 
 /// The error object used wherever the API reports a driver error: status.get "fault",
 /// stage.move_done "error", the `fault` notification and the data of -32000:
 /// {"message": message, "category": code.category().name(), "code": code.value()}.
 [[nodiscard]] boost::json::object error_object(const std::error_code& code,
-                                               std::string_view message);
+                                               std::string_view message,
+                                               boost::json::storage_ptr sp = {});
 
 /// -32000 device error with error_object(code, message) as data; message as the text.
 [[nodiscard]] RpcError device_error(const std::error_code& code, std::string message);
@@ -92,6 +95,12 @@ using ParsedMessage = std::variant<Request, Notification, Response, ParseFailure
 /// written in the shortest form that reads back exactly ("1.5", not "1.5E0"), and
 /// non-finite doubles (which JSON cannot express) are written as null.
 [[nodiscard]] std::string to_json(const boost::json::value& value);
+
+/// to_json, appended to `out`.
+void append_json(std::string& out, const boost::json::value& value);
+
+/// The JSON string literal of `text` (quoted and escaped), appended to `out`.
+void append_json_string(std::string& out, std::string_view text);
 
 /// "null", "boolean", "number", "string", "array" or "object", for messages.
 [[nodiscard]] std::string_view type_name(const boost::json::value& value) noexcept;
