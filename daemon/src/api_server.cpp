@@ -10,6 +10,8 @@
 #include <boost/asio/local/stream_protocol.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/json.hpp>
+#include <array>
+#include <cstddef>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -126,7 +128,14 @@ struct ApiServer::Impl {
         else
             s.send(proto::error_line(id, result.error()));
     }
-    proto::Result<json::object> dispatch(Session& s, const proto::Request& r, bool& async);
+    // `scratch` is an arena for results that are serialised at once and never kept
+    // (status.get); it is reset after each message.
+    proto::Result<json::object> dispatch(Session& s, const proto::Request& r,
+                                         const json::storage_ptr& scratch, bool& async);
+
+    // Backing store of that arena: the replies of status.get fit in it, so serving one
+    // allocates only its reply line.
+    alignas(std::max_align_t) std::array<unsigned char, 16 * 1024> scratch_buffer{};
 };
 
 void Session::send(std::string line) {
@@ -255,6 +264,8 @@ void ApiServer::Impl::accept_tcp() {
 }
 
 void ApiServer::Impl::handle_line(Session& s, const std::string& line) {
+    json::monotonic_resource arena(scratch_buffer.data(), scratch_buffer.size());
+    const json::storage_ptr scratch(&arena);
     proto::ParsedMessage m = proto::parse_message(line);
     if (auto* f = std::get_if<proto::ParseFailure>(&m)) {
         s.send(proto::error_line(f->id, f->error));
@@ -264,17 +275,18 @@ void ApiServer::Impl::handle_line(Session& s, const std::string& line) {
         // A notification is executed like a request; JSON-RPC says it gets no answer.
         proto::Request as_request{nullptr, n->method, n->params};
         bool async = false;
-        (void)dispatch(s, as_request, async);
+        (void)dispatch(s, as_request, scratch, async);
         return;
     }
     auto* r = std::get_if<proto::Request>(&m);
     if (!r) return;  // responses from clients need no answer
     bool async = false;
-    auto result = dispatch(s, *r, async);
+    auto result = dispatch(s, *r, scratch, async);
     if (!async) reply(s, r->id, std::move(result));
 }
 
 proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::Request& r,
+                                                      const json::storage_ptr& scratch,
                                                       bool& async) {
     const json::value& p = r.params;
     if (!p.is_null() && !p.is_object()) return proto::invalid_params("params must be an object");
@@ -330,7 +342,7 @@ proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::R
     }
     if (m == "status.get") {
         LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.status();
+        return in.status(scratch);
     }
     if (m == "stage.move" || m == "stage.move_relative") {
         const bool rel = m == "stage.move_relative";

@@ -84,8 +84,8 @@ const CalibrationRecord* last_good(const std::vector<CalibrationRecord>& history
     return nullptr;
 }
 
-json::object to_json(const CalibrationRecord& r) {
-    json::object o;
+json::object to_json(const CalibrationRecord& r, json::storage_ptr sp) {
+    json::object o(std::move(sp));
     o["time"] = r.time_iso;
     o["s0_um"] = r.s0_um;
     o["sigma_um"] = r.sigma_um;
@@ -95,7 +95,7 @@ json::object to_json(const CalibrationRecord& r) {
     o["target"] = r.target;
     o["target_q_um"] = r.target_q_um;
     o["target_position_um"] = r.target_position_um;
-    o["positions_um"] = json::value_from(r.positions_um);
+    o["positions_um"] = json::value_from(r.positions_um, o.storage());
     o["shots_per_position"] = r.shots_per_position;
     o["duration_s"] = r.duration_s;
     o["stage_position_um"] = r.stage_position_um;
@@ -425,33 +425,41 @@ proto::Result<json::object> Instrument::clear_fault() {
     return r;
 }
 
-json::object Instrument::status() const {
-    json::object s;
+json::object Instrument::status(json::storage_ptr sp) const {
+    // Every object is made in `sp` and sized for its members: no rehash, and no copy when
+    // it is moved into its parent.
+    json::object s(14, sp);
     s["state"] = to_string(state_);
-    s["fault"] = fault_ ? json::value(error_json(*fault_)) : json::value(nullptr);
+    if (fault_)
+        s["fault"] = proto::error_object(fault_->code, fault_->describe(), sp);
+    else
+        s["fault"] = nullptr;
     s["simulated"] = simulated_;
     s["time_scale"] = dev_->sim_trigger ? json::value(dev_->sim_trigger->settings().time_scale)
                                         : json::value(nullptr);
-    json::array axes;
+    json::array axes(sp);
     for (Axis a : dev_->stage->axes()) {
         const auto snap = dev_->stage->snapshot(a);
-        json::object o;
+        json::object o(9, sp);
         o["axis"] = drivers::to_string(a);
         o["position_um"] = optional_number(snap.position_um);
         o["trusted"] = snap.trusted;
         o["moving"] = snap.moving;
         o["homing"] = snap.homing;
         o["state"] = drivers::to_string(snap.state);
-        o["fault"] = snap.fault ? json::value(snap.fault->describe()) : json::value(nullptr);
+        if (snap.fault)
+            o["fault"] = snap.fault->describe();
+        else
+            o["fault"] = nullptr;
         o["untrusted_reason"] = snap.untrusted_reason;
         o["controller"] = snap.controller;
         axes.push_back(std::move(o));
     }
-    json::object stage;
+    json::object stage(1, sp);
     stage["axes"] = std::move(axes);
     s["stage"] = std::move(stage);
     const auto t = dev_->trigger->status();
-    json::object laser;
+    json::object laser(5, sp);
     laser["armed"] = t.armed;
     laser["firing"] = t.firing;
     laser["inhibited"] = t.inhibited;
@@ -459,13 +467,13 @@ json::object Instrument::status() const {
     laser["pulses"] = t.pulses;
     s["laser"] = std::move(laser);
     const auto d = dev_->digitizer->status();
-    json::object dig;
+    json::object dig(3, sp);
     dig["state"] = drivers::to_string(d.state);
     dig["acquiring"] = d.acquiring;
     dig["profiles"] = d.profiles;
     s["digitizer"] = std::move(dig);
     if (op_) {
-        json::object o;
+        json::object o(5, sp);
         o["id"] = op_->id;
         o["kind"] = op_->kind;
         o["fraction"] = op_->fraction;
@@ -475,15 +483,17 @@ json::object Instrument::status() const {
     } else {
         s["operation"] = nullptr;
     }
-    s["calibration"] =
-        history_.empty() ? json::value(nullptr) : json::value(to_json(history_.back()));
-    json::object mon;
+    if (history_.empty())
+        s["calibration"] = nullptr;
+    else
+        s["calibration"] = to_json(history_.back(), sp);
+    json::object mon(2, sp);
     mon["enabled"] = cfg_.monitor.enabled;
     mon["alarm"] = monitor_.focus_drift_alarm() || monitor_.lateral_alarm();
     s["monitor"] = std::move(mon);
     if (simulated_) {
         // The simulator's hidden truth, shown so that a dry run can be judged.
-        json::object truth;
+        json::object truth(5, sp);
         truth["s0_um"] = cfg_.truth.s0_um;
         truth["fiber_dx_m"] = cfg_.truth.fiber_dx_m;
         truth["fiber_dy_m"] = cfg_.truth.fiber_dy_m;

@@ -46,7 +46,7 @@ enum class InstrumentState : std::uint8_t { idle, armed, firing, acquiring, cali
 std::string_view to_string(InstrumentState s) noexcept;
 
 // The API's calibration result object (API.md, focus.calibrate).
-boost::json::object to_json(const CalibrationRecord& record);
+boost::json::object to_json(const CalibrationRecord& record, boost::json::storage_ptr sp = {});
 
 // Who started an operation: its events go to that session whether or not it subscribed.
 using SessionId = std::uint64_t;
@@ -77,7 +77,9 @@ class Instrument {
     void heartbeat();
 
     [[nodiscard]] InstrumentState state() const noexcept { return state_; }
-    [[nodiscard]] boost::json::object status() const;
+    // The status.get result, allocated from `sp` (the API server passes a scratch arena
+    // that is reset after each reply).
+    [[nodiscard]] boost::json::object status(boost::json::storage_ptr sp = {}) const;
     [[nodiscard]] bool simulated() const noexcept { return simulated_; }
 
     // API methods (event loop). Long operations return {"operation": id}.
