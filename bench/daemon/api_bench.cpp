@@ -20,6 +20,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/epoll.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/time.h>
@@ -222,6 +223,34 @@ class Daemon {
     pid_t pid_ = -1;
 };
 
+// How a reply is checked. full: parsed as JSON-RPC, a result object with the member
+// `expect` and the request's id. quick: the same facts read from the text the daemon writes
+// ({"jsonrpc":"2.0","id":ID,"result":{... "expect": ...}) without parsing it, so that 64
+// clients checking every reply do not take the CPU the daemon is being measured with (a full
+// parse of a status reply costs about as much as the daemon's handler). The warm-up and the
+// last reply of every client are checked in full.
+enum class Check { full, quick };
+
+void check_reply(const std::string& line, std::int64_t id, const char* expect, Check check) {
+    if (check == Check::quick) {
+        const std::string head = "{\"jsonrpc\":\"2.0\",\"id\":" + std::to_string(id) + ",\"result\":{";
+        if (line.compare(0, head.size(), head) != 0 || line.back() != '}' ||
+            line.find(std::string("\"") + expect + "\":", head.size()) == std::string::npos)
+            throw std::runtime_error("unexpected reply to id " + std::to_string(id) + ": " + line);
+        return;
+    }
+    const lidar::proto::ParsedMessage message = lidar::proto::parse_message(line);
+    const auto* response = std::get_if<lidar::proto::Response>(&message);
+    if (response == nullptr) throw std::runtime_error("not a response: " + line);
+    if (!response->ok()) throw std::runtime_error("error reply: " + line);
+    const auto* got = response->id.if_int64();
+    if (got == nullptr || *got != id)
+        throw std::runtime_error("reply to another id (expected " + std::to_string(id) +
+                                 "): " + line);
+    if (!response->result->is_object() || !response->result->as_object().contains(expect))
+        throw std::runtime_error(std::string("result without '") + expect + "': " + line);
+}
+
 // One client: its own connection, one request outstanding at a time.
 class Client {
   public:
@@ -240,16 +269,16 @@ class Client {
     Client& operator=(const Client&) = delete;
 
     // Sends one request of `method` (no params) and waits for its reply line. Returns the
-    // round-trip time; the reply is then checked (outside the timed interval): a result
-    // object with the member `expect`. Throws on any failure.
-    Clock::duration call(const std::string& method, const char* expect) {
+    // round-trip time; the reply is then checked (outside the timed interval, see
+    // check_reply). Throws on any failure.
+    Clock::duration call(const std::string& method, const char* expect, Check check) {
         const std::int64_t id = next_id_++;
         const std::string request = lidar::proto::request_line(id, method, nullptr);
         const auto start = Clock::now();
         write_all(request);
         std::string line = read_line();
         const auto elapsed = Clock::now() - start;
-        check_reply(line, id, expect);
+        check_reply(line, id, expect, check);
         return elapsed;
     }
 
@@ -265,10 +294,19 @@ class Client {
         }
     }
 
+    // Waits for the socket to be readable, then reads, as lidarctl does (ppoll, then read).
+    // A thread asleep in a blocking recv() on a Unix stream socket is also woken each time
+    // the daemon consumes one of its requests (the kernel's write-space wake-up on that
+    // socket); poll() waits for input only.
     std::string read_line() {
         while (true) {
             if (auto line = framer_.next()) return std::move(*line);
             if (framer_.oversized()) throw std::runtime_error("reply line too long");
+            pollfd readable{fd_, POLLIN, 0};
+            const int ready = ::poll(&readable, 1, 10'000);
+            if (ready < 0 && errno == EINTR) continue;
+            if (ready < 0) throw std::runtime_error(errno_text("poll"));
+            if (ready == 0) throw std::runtime_error("no reply within 10 s");
             const ssize_t n = ::recv(fd_, buffer_.data(), buffer_.size(), 0);
             if (n < 0) {
                 if (errno == EINTR) continue;
@@ -277,19 +315,6 @@ class Client {
             if (n == 0) throw std::runtime_error("the daemon closed the connection");
             framer_.append(std::string_view(buffer_.data(), static_cast<std::size_t>(n)));
         }
-    }
-
-    static void check_reply(const std::string& line, std::int64_t id, const char* expect) {
-        const lidar::proto::ParsedMessage message = lidar::proto::parse_message(line);
-        const auto* response = std::get_if<lidar::proto::Response>(&message);
-        if (response == nullptr) throw std::runtime_error("not a response: " + line);
-        if (!response->ok()) throw std::runtime_error("error reply: " + line);
-        const auto* got = response->id.if_int64();
-        if (got == nullptr || *got != id)
-            throw std::runtime_error("reply to another id (expected " + std::to_string(id) +
-                                     "): " + line);
-        if (!response->result->is_object() || !response->result->as_object().contains(expect))
-            throw std::runtime_error(std::string("result without '") + expect + "': " + line);
     }
 
     int fd_;
@@ -341,12 +366,14 @@ RunResult run_clients(const Daemon& daemon, const std::string& method, const cha
             bool arrived = false;
             try {
                 client.emplace(daemon.socket());
-                for (int i = 0; i < kWarmupRequests; ++i) (void)client->call(method, expect);
+                for (int i = 0; i < kWarmupRequests; ++i)
+                    (void)client->call(method, expect, Check::full);
                 latencies[c].reserve(n_requests);
                 arrived = true;
                 start.arrive_and_wait();
                 for (std::size_t i = 0; i < n_requests; ++i) {
-                    const auto rtt = client->call(method, expect);
+                    const auto rtt = client->call(
+                        method, expect, i + 1 == n_requests ? Check::full : Check::quick);
                     latencies[c].push_back(std::chrono::duration<double, std::micro>(rtt).count());
                 }
             } catch (const std::exception& e) {
@@ -376,10 +403,9 @@ RunResult run_clients(const Daemon& daemon, const std::string& method, const cha
     return result;
 }
 
-// `clients` connections driven by one thread through poll(), as an event-driven load
-// generator (wrk-style) does: the same round trips as run_clients, without 64 client threads
-// competing with the daemon for the machine's two cores. Each reply is checked for its id
-// and a result member while the others wait.
+// `clients` connections driven by one thread through epoll, as event-driven load generators
+// (wrk-style) do: the same round trips as run_clients, without 64 client threads competing
+// with the daemon for the machine's two cores. Replies are checked as in run_clients.
 RunResult run_multiplexed(const Daemon& daemon, const std::string& method, const char* expect,
                           int clients, int requests) {
     struct Conn {
@@ -400,45 +426,50 @@ RunResult run_multiplexed(const Daemon& daemon, const std::string& method, const
             static_cast<ssize_t>(request.size()))
             throw std::runtime_error(errno_text("send"));
     };
+    const int epoll_fd = ::epoll_create1(EPOLL_CLOEXEC);
     try {
+        if (epoll_fd < 0) throw std::runtime_error(errno_text("epoll_create1"));
         // Warm-up on one connection (closed again: the daemon admits max_clients = 64), then
         // all 64 start together.
         {
             Client warm(daemon.socket());
-            for (int i = 0; i < kWarmupRequests; ++i) (void)warm.call(method, expect);
+            for (int i = 0; i < kWarmupRequests; ++i) (void)warm.call(method, expect, Check::full);
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
-        for (auto& c : conns) {
+        for (std::size_t i = 0; i < n_clients; ++i) {
+            Conn& c = conns[i];
             c.fd = connect_unix(daemon.socket());
             if (c.fd < 0) throw std::runtime_error(errno_text("connect"));
+            epoll_event event{};
+            event.events = EPOLLIN;
+            event.data.u64 = i;
+            if (::epoll_ctl(epoll_fd, EPOLL_CTL_ADD, c.fd, &event) != 0)
+                throw std::runtime_error(errno_text("epoll_ctl"));
         }
         const Daemon::Schedstat daemon_at_start = daemon.schedstat();
         const double client_cpu_at_start = process_cpu_seconds();
         const auto released = Clock::now();
         for (auto& c : conns) send_next(c);
-        std::vector<pollfd> fds(n_clients);
+        std::vector<epoll_event> events(n_clients);
         std::array<char, 16384> buffer{};
         std::size_t finished = 0;
         result.latencies_us.reserve(n_clients * static_cast<std::size_t>(requests));
-        const std::string want = std::string("\"") + expect + "\"";
         while (finished < n_clients) {
-            for (std::size_t i = 0; i < n_clients; ++i)
-                fds[i] = {conns[i].done < requests ? conns[i].fd : -1, POLLIN, 0};
-            if (::poll(fds.data(), fds.size(), 10000) <= 0)
-                throw std::runtime_error("poll timeout");
-            for (std::size_t i = 0; i < n_clients; ++i) {
-                if ((fds[i].revents & POLLIN) == 0) continue;
-                Conn& c = conns[i];
-                const ssize_t n = ::recv(c.fd, buffer.data(), buffer.size(), 0);
-                if (n <= 0) throw std::runtime_error("the daemon closed a connection");
-                c.framer.append(std::string_view(buffer.data(), static_cast<std::size_t>(n)));
+            const int n = ::epoll_wait(epoll_fd, events.data(), static_cast<int>(events.size()),
+                                       10000);
+            if (n < 0 && errno == EINTR) continue;
+            if (n <= 0) throw std::runtime_error("no reply within 10 s");
+            for (int k = 0; k < n; ++k) {
+                Conn& c = conns[events[static_cast<std::size_t>(k)].data.u64];
+                const ssize_t got = ::recv(c.fd, buffer.data(), buffer.size(), 0);
+                if (got <= 0) throw std::runtime_error("the daemon closed a connection");
+                c.framer.append(std::string_view(buffer.data(), static_cast<std::size_t>(got)));
                 while (auto line = c.framer.next()) {
                     const auto now = Clock::now();
-                    if (line->find("\"id\":" + std::to_string(c.id)) == std::string::npos ||
-                        line->find(want) == std::string::npos)
-                        throw std::runtime_error("unexpected reply: " + *line);
                     result.latencies_us.push_back(
                         std::chrono::duration<double, std::micro>(now - c.sent).count());
+                    const bool last = c.done + 1 == requests;
+                    check_reply(*line, c.id, expect, last ? Check::full : Check::quick);
                     if (++c.done < requests)
                         send_next(c);
                     else
@@ -456,6 +487,7 @@ RunResult run_multiplexed(const Daemon& daemon, const std::string& method, const
     }
     for (auto& c : conns)
         if (c.fd >= 0) ::close(c.fd);
+    if (epoll_fd >= 0) ::close(epoll_fd);
     std::sort(result.latencies_us.begin(), result.latencies_us.end());
     return result;
 }
@@ -528,14 +560,14 @@ void BM_VersionGet(benchmark::State& state) {
 BENCHMARK(BM_StatusGet)
     ->ArgNames({"clients", "requests_per_client"})
     ->Args({1, 2000})
-    ->Args({64, 200})
+    ->Args({64, 1000})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_StatusGetOneClientThread)
     ->ArgNames({"clients", "requests_per_client"})
-    ->Args({64, 200})
+    ->Args({64, 1000})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
@@ -543,7 +575,7 @@ BENCHMARK(BM_StatusGetOneClientThread)
 BENCHMARK(BM_VersionGet)
     ->ArgNames({"clients", "requests_per_client"})
     ->Args({1, 2000})
-    ->Args({64, 200})
+    ->Args({64, 1000})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
