@@ -14,6 +14,11 @@ void LineFramer::append(std::string_view bytes) {
 }
 
 std::optional<std::string> LineFramer::next() {
+    if (auto line = next_view()) return std::string(*line);
+    return std::nullopt;
+}
+
+std::optional<std::string_view> LineFramer::next_view() {
     while (!oversized_) {
         const std::size_t newline = buffer_.find('\n', start_ + scan_);
         if (newline == std::string::npos) {
@@ -28,7 +33,7 @@ std::optional<std::string> LineFramer::next() {
             oversized_ = true;
             return std::nullopt;
         }
-        std::string line = buffer_.substr(start_, length);
+        const std::string_view line(buffer_.data() + start_, length);
         start_ = newline + 1;
         scan_ = 0;
         if (!line.empty()) return line;

@@ -36,6 +36,25 @@ TEST(Framer, SeveralLinesInOneChunkCarriageReturnsAndEmptyLines) {
     EXPECT_EQ(drain(f), std::vector<std::string>{"four"});
 }
 
+TEST(Framer, ViewsGiveTheSameLinesWithoutCopies) {
+    LineFramer f(16);
+    f.append("one\ntwo\r\n\n\r\nthr");
+    std::vector<std::string> lines;
+    while (auto l = f.next_view()) lines.emplace_back(*l);
+    EXPECT_EQ(lines, (std::vector<std::string>{"one", "two"}));
+    f.append("ee\n0123456789abcdef\n");
+    auto three = f.next_view();
+    ASSERT_TRUE(three);
+    EXPECT_EQ(*three, "three");
+    auto longest = f.next_view();
+    ASSERT_TRUE(longest);
+    EXPECT_EQ(*longest, "0123456789abcdef");
+    EXPECT_FALSE(f.next_view());
+    f.append("0123456789abcdefg");
+    EXPECT_FALSE(f.next_view());
+    EXPECT_TRUE(f.oversized());
+}
+
 TEST(Framer, ByteAtATime) {
     LineFramer f(16);
     const std::string stream = "abc\ndefghij\nk\n";

@@ -33,6 +33,10 @@ class LineFramer {
     /// line is buffered or the stream is oversized.
     [[nodiscard]] std::optional<std::string> next();
 
+    /// next() without the copy: the line as a view into the framer's buffer, valid until the
+    /// next call of append(), next() or next_view().
+    [[nodiscard]] std::optional<std::string_view> next_view();
+
     /// A line longer than max_line_bytes (its newline not yet seen, or seen too late) was
     /// met. Lines before it have been returned by next().
     [[nodiscard]] bool oversized() const noexcept { return oversized_; }
