@@ -102,6 +102,9 @@ class Session : public std::enable_shared_from_this<Session> {
 
   protected:
     virtual void write_next() = 0;
+    // Writes what the socket accepts without blocking; returns the bytes written. A failed
+    // socket is closed.
+    virtual std::size_t write_now(std::string_view bytes) = 0;
 };
 
 struct ApiServer::Impl {
@@ -121,7 +124,7 @@ struct ApiServer::Impl {
     void accept_unix();
     void accept_tcp();
     void remove(SessionId id) { sessions.erase(id); }
-    void handle_line(Session& s, const std::string& line);
+    void handle_line(Session& s, std::string_view line);
     void reply(Session& s, const json::value& id, proto::Result<json::object> result) {
         if (result.ok())
             s.send(proto::result_line(id, std::move(result.value())));
@@ -147,6 +150,13 @@ void Session::send(std::string line) {
         close();
         return;
     }
+    if (!writing_ && outbox_.empty()) {
+        // Nothing queued: write at once, without an asynchronous operation. Whatever the socket
+        // does not take now is queued and written as it drains.
+        const std::size_t written = write_now(line);
+        if (closing_ || written == line.size()) return;
+        line.erase(0, written);
+    }
     outbox_.push_back(std::move(line));
     if (!writing_) write_next();
 }
@@ -164,7 +174,13 @@ class SocketSession final : public Session {
         : Session(server, id, tcp), socket_(std::move(socket)) {
         framer_ = proto::LineFramer(server.cfg.api.max_message_bytes);
     }
-    void start() override { read(); }
+    void start() override {
+        // For write_now(): a synchronous write that returns instead of blocking.
+        boost::system::error_code ec;
+        socket_.non_blocking(true, ec);
+        direct_writes_ = !ec;
+        read();
+    }
     void close() noexcept override {
         boost::system::error_code ec;
         socket_.shutdown(Socket::shutdown_both, ec);
@@ -183,7 +199,7 @@ class SocketSession final : public Session {
                     return;
                 }
                 self->framer_.append(std::string_view(self->buffer_.data(), n));
-                while (auto line = self->framer_.next()) {
+                while (auto line = self->framer_.next_view()) {
                     self->server_.handle_line(*self, *line);
                     if (self->closing_) return;
                 }
@@ -198,6 +214,18 @@ class SocketSession final : public Session {
                 }
                 self->read();
             });
+    }
+
+    std::size_t write_now(std::string_view bytes) override {
+        if (!direct_writes_) return 0;
+        boost::system::error_code ec;
+        const std::size_t n = socket_.write_some(asio::buffer(bytes.data(), bytes.size()), ec);
+        if (ec && ec != asio::error::would_block && ec != asio::error::try_again) {
+            closing_ = true;
+            close();
+            return 0;
+        }
+        return n;
     }
 
     void write_next() override {
@@ -222,6 +250,7 @@ class SocketSession final : public Session {
     }
 
     Socket socket_;
+    bool direct_writes_ = false;
     std::array<char, 8192> buffer_{};
 };
 
@@ -263,7 +292,7 @@ void ApiServer::Impl::accept_tcp() {
     });
 }
 
-void ApiServer::Impl::handle_line(Session& s, const std::string& line) {
+void ApiServer::Impl::handle_line(Session& s, std::string_view line) {
     json::monotonic_resource arena(scratch_buffer.data(), scratch_buffer.size());
     const json::storage_ptr scratch(&arena);
     proto::ParsedMessage m = proto::parse_message(line);

@@ -618,4 +618,37 @@ TEST(Daemon, ASubscriberThatDoesNotReadIsDroppedAndClientsAreBounded) {
     EXPECT_EQ(d.terminate(), 0);
 }
 
+TEST(Daemon, PipelinedRepliesLargerThanTheSocketBufferArriveWholeAndInOrder) {
+    Daemon d(temp_dir("pipeline"), {});
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    // 12 requests in one write, each answered with about 60 KiB: together several times what
+    // a Unix socket buffers, so replies are cut where the socket is full and the rest is
+    // queued. The client reads only after all have been sent.
+    json::array z;
+    for (int i = 0; i < 4000; ++i) z.push_back(100.0 + 0.37 * i);
+    std::string batch;
+    constexpr int kRequests = 12;
+    for (int id = 1; id <= kRequests; ++id) {
+        json::object p;
+        p["z_m"] = z;
+        p["q_um"] = 10.0 * id;
+        batch += lidar::proto::request_line(id, "model.efficiency", p);
+    }
+    c.send_raw(batch);
+    std::this_thread::sleep_for(300ms);
+    const auto until = std::chrono::steady_clock::now() + 20s;
+    for (int id = 1; id <= kRequests; ++id) {
+        const auto line = c.read_line(until);
+        ASSERT_TRUE(line) << "reply " << id << " missing\n" << d.log();
+        const json::object reply = json::parse(*line).as_object();
+        ASSERT_EQ(reply.at("id").as_int64(), id) << "replies in request order";
+        const json::object r = result(reply);
+        EXPECT_EQ(r.at("eta").as_array().size(), 4000U);
+        EXPECT_DOUBLE_EQ(r.at("q_um").to_number<double>(), 10.0 * id);
+    }
+    EXPECT_TRUE(result(c.call("status.get")).contains("state"));
+    EXPECT_EQ(d.terminate(), 0);
+}
+
 }  // namespace
