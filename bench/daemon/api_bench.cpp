@@ -233,7 +233,8 @@ enum class Check { full, quick };
 
 void check_reply(const std::string& line, std::int64_t id, const char* expect, Check check) {
     if (check == Check::quick) {
-        const std::string head = "{\"jsonrpc\":\"2.0\",\"id\":" + std::to_string(id) + ",\"result\":{";
+        const std::string head =
+            "{\"jsonrpc\":\"2.0\",\"id\":" + std::to_string(id) + ",\"result\":{";
         if (line.compare(0, head.size(), head) != 0 || line.back() != '}' ||
             line.find(std::string("\"") + expect + "\":", head.size()) == std::string::npos)
             throw std::runtime_error("unexpected reply to id " + std::to_string(id) + ": " + line);
@@ -342,9 +343,14 @@ double process_cpu_seconds() {
 }
 
 // `clients` threads, each with its own connection: warm-up, a common start, then
-// `requests` timed round trips of `method` each.
+// `requests` timed round trips of `method` each. rate_hz 0: back to back (closed loop).
+// rate_hz > 0: each client polls at that rate, as a status display does, with the clients'
+// schedules spread evenly over one period; request k of a client is due at
+// start + phase + k / rate_hz and is sent then, or as soon as the previous reply is in if that
+// is later, and its latency is counted from when it was due (so a slow reply also counts
+// against the requests it delays, as wrk2 counts them).
 RunResult run_clients(const Daemon& daemon, const std::string& method, const char* expect,
-                      int clients, int requests) {
+                      int clients, int requests, double rate_hz = 0.0) {
     const auto n_clients = static_cast<std::size_t>(clients);
     const auto n_requests = static_cast<std::size_t>(requests);
     std::vector<std::vector<double>> latencies(n_clients);
@@ -371,10 +377,24 @@ RunResult run_clients(const Daemon& daemon, const std::string& method, const cha
                 latencies[c].reserve(n_requests);
                 arrived = true;
                 start.arrive_and_wait();
+                const auto t0 = Clock::now();
+                const std::chrono::duration<double> period(rate_hz > 0.0 ? 1.0 / rate_hz : 0.0);
+                const auto phase = period * (static_cast<double>(c) / static_cast<double>(clients));
                 for (std::size_t i = 0; i < n_requests; ++i) {
-                    const auto rtt = client->call(
-                        method, expect, i + 1 == n_requests ? Check::full : Check::quick);
-                    latencies[c].push_back(std::chrono::duration<double, std::micro>(rtt).count());
+                    const Check check = i + 1 == n_requests ? Check::full : Check::quick;
+                    if (rate_hz <= 0.0) {
+                        const auto rtt = client->call(method, expect, check);
+                        latencies[c].push_back(
+                            std::chrono::duration<double, std::micro>(rtt).count());
+                        continue;
+                    }
+                    const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
+                                              phase + period * static_cast<double>(i));
+                    std::this_thread::sleep_until(due);
+                    const auto sent = Clock::now();
+                    const auto rtt = client->call(method, expect, check);
+                    latencies[c].push_back(
+                        std::chrono::duration<double, std::micro>(sent + rtt - due).count());
                 }
             } catch (const std::exception& e) {
                 errors[c] = e.what();
@@ -455,8 +475,8 @@ RunResult run_multiplexed(const Daemon& daemon, const std::string& method, const
         std::size_t finished = 0;
         result.latencies_us.reserve(n_clients * static_cast<std::size_t>(requests));
         while (finished < n_clients) {
-            const int n = ::epoll_wait(epoll_fd, events.data(), static_cast<int>(events.size()),
-                                       10000);
+            const int n =
+                ::epoll_wait(epoll_fd, events.data(), static_cast<int>(events.size()), 10000);
             if (n < 0 && errno == EINTR) continue;
             if (n <= 0) throw std::runtime_error("no reply within 10 s");
             for (int k = 0; k < n; ++k) {
@@ -499,12 +519,14 @@ double percentile(const std::vector<double>& sorted, double p) {
     return sorted[std::clamp<std::size_t>(rank, 1, sorted.size()) - 1];
 }
 
-// Args: clients, timed requests per client. One iteration is one whole run against a fresh
-// daemon; the reported time is the timed phase.
+// Args: clients, timed requests per client, and for the paced runs the polling rate of each
+// client in Hz. One iteration is one whole run against a fresh daemon; the reported time is
+// the timed phase.
 void run_benchmark(benchmark::State& state, const std::string& method, const char* expect,
                    bool multiplexed = false) {
     const auto clients = static_cast<int>(state.range(0));
     const auto requests = static_cast<int>(state.range(1));
+    const double rate_hz = state.range(2) > 0 ? static_cast<double>(state.range(2)) : 0.0;
     std::optional<Daemon> daemon;
     try {
         daemon.emplace();
@@ -515,7 +537,7 @@ void run_benchmark(benchmark::State& state, const std::string& method, const cha
     RunResult run;
     for (auto _ : state) {
         run = multiplexed ? run_multiplexed(*daemon, method, expect, clients, requests)
-                          : run_clients(*daemon, method, expect, clients, requests);
+                          : run_clients(*daemon, method, expect, clients, requests, rate_hz);
         state.SetIterationTime(run.seconds);
     }
     if (!daemon->running()) {
@@ -544,6 +566,11 @@ void BM_StatusGet(benchmark::State& state) {
     run_benchmark(state, "status.get", "state");
 }
 
+// 64 clients that each poll status.get at a fixed rate (see run_clients).
+void BM_StatusGetPaced(benchmark::State& state) {
+    run_benchmark(state, "status.get", "state");
+}
+
 // 64 connections from one event-driven client thread (see run_multiplexed).
 void BM_StatusGetOneClientThread(benchmark::State& state) {
     run_benchmark(state, "status.get", "state", true);
@@ -561,6 +588,16 @@ BENCHMARK(BM_StatusGet)
     ->ArgNames({"clients", "requests_per_client"})
     ->Args({1, 2000})
     ->Args({64, 1000})
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+
+// 64 clients polling at 100 Hz and at 500 Hz each: 6 400 and 32 000 requests/s in all, about
+// a tenth and a half of what the daemon answers back to back here.
+BENCHMARK(BM_StatusGetPaced)
+    ->ArgNames({"clients", "requests_per_client", "rate_hz"})
+    ->Args({64, 300, 100})
+    ->Args({64, 1000, 250})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);

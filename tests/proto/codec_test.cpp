@@ -131,7 +131,8 @@ TEST(Codec, LargeValuesAndAppendingKeepEveryByte) {
     // Far more than the writer's first allocation, with escapes spread through it.
     json::object big;
     for (int i = 0; i < 500; ++i)
-        big["key " + std::to_string(i)] = json::array{i, i * 0.25, std::string(static_cast<std::size_t>(i % 40), 'x') + "\t"};
+        big["key " + std::to_string(i)] =
+            json::array{i, i * 0.25, std::string(static_cast<std::size_t>(i % 40), 'x') + "\t"};
     const std::string text = to_json(big);
     EXPECT_GT(text.size(), 20'000U);
     EXPECT_EQ(json::parse(text), json::value(big));
