@@ -265,6 +265,26 @@ Instrument::Instrument(const config::Config& config, asio::io_context& io, Emit 
 Instrument::~Instrument() {
     shutdown();
     workers_.join();
+    disk_.join();
+}
+
+void Instrument::write_on_disk_thread(std::string what, std::function<void()> write,
+                                      std::function<void()> then) {
+    ++pending_writes_;
+    asio::post(disk_, [this, what = std::move(what), write = std::move(write),
+                       then = std::move(then)]() mutable {
+        if (const double delay = sim_disk_delay_s_.load(); delay > 0.0)
+            std::this_thread::sleep_for(std::chrono::duration<double>(delay));
+        try {
+            write();
+        } catch (const std::exception& e) {
+            spdlog::error("{} failed: {}", what, e.what());
+        }
+        asio::post(io_, [this, then = std::move(then)] {
+            --pending_writes_;
+            if (then) then();
+        });
+    });
 }
 
 void Instrument::start(std::function<void()> done) {
@@ -306,6 +326,8 @@ void Instrument::shutdown() noexcept {
     if (monitor_timer_) monitor_timer_->cancel();
     dev_->trigger->disarm();
     dev_->stage->halt_all();
+    // Writes already queued land first (in order), then the final stage reference.
+    disk_.join();
     try {
         std::vector<StageReference> refs;
         for (Axis a : dev_->stage->axes()) {
@@ -428,7 +450,7 @@ proto::Result<json::object> Instrument::clear_fault() {
 json::object Instrument::status(json::storage_ptr sp) const {
     // Every object is made in `sp` and sized for its members: no rehash, and no copy when
     // it is moved into its parent.
-    json::object s(14, sp);
+    json::object s(15, sp);
     s["state"] = to_string(state_);
     if (fault_)
         s["fault"] = proto::error_object(fault_->code, fault_->describe(), sp);
@@ -501,6 +523,7 @@ json::object Instrument::status(json::storage_ptr sp) const {
         truth["tilt_y_rad"] = cfg_.truth.tilt_y_rad;
         s["sim_truth"] = std::move(truth);
     }
+    s["pending_writes"] = pending_writes_;
     s["uptime_s"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     return s;
@@ -638,11 +661,11 @@ proto::Result<json::object> Instrument::stage_home(const std::string& axis_name,
         p["null_move"] = false;
         emit("stage.move_done", std::move(p), origin);
         if (d.result.ok() && d.position_um) {
-            try {
-                store_.save_stage({{axis_name, *d.position_um, true, now_iso()}});
-            } catch (const std::exception& e) {
-                spdlog::error("saving the stage reference failed: {}", e.what());
-            }
+            write_on_disk_thread(
+                "saving the stage reference",
+                [this, ref = StageReference{axis_name, *d.position_um, true, now_iso()}] {
+                    store_.save_stage({ref});
+                });
         }
     });
     json::object r;
@@ -781,30 +804,36 @@ void Instrument::run_acquisition(
     dev_->digitizer->acquire(req, [this, record,
                                    done](drivers::Result<drivers::AcquiredProfile> p) {
         if (p && record && cfg_.acquisition.record) {
-            try {
-                LicelFileMetadata meta;
-                meta.repetition_rate_hz = cfg_.acquisition.rate_hz;
-                // The file holds raw ADC sums: the writer needs the recorder's range and bits.
-                if (cfg_.digitizer.driver == config::DigitizerDriver::licel) {
-                    meta.analog_input_range_mv = cfg_.digitizer.licel.input_range_mv;
-                    if (cfg_.digitizer.licel.adc_bits != 0)
-                        meta.adc_bits = cfg_.digitizer.licel.adc_bits;
-                } else if (const auto* a =
-                               std::get_if<model::AnalogDetector>(&cfg_.scene.detector())) {
-                    meta.analog_input_range_mv = a->input_range_mV;
-                    meta.adc_bits = a->adc_bits;
-                }
-                meta.stage_position_um = dev_->stage->snapshot(Axis::z).position_um.value_or(0.0);
-                std::filesystem::create_directories(store_.dir() / "profiles");
-                const auto path = write_licel_file(store_.dir() / "profiles", p.value(), meta);
-                last_profile_file_ = path.string();
-            } catch (const std::exception& e) {
-                spdlog::error("recording the profile failed: {}", e.what());
-                last_profile_file_.clear();
+            LicelFileMetadata meta;
+            meta.repetition_rate_hz = cfg_.acquisition.rate_hz;
+            // The file holds raw ADC sums: the writer needs the recorder's range and bits.
+            if (cfg_.digitizer.driver == config::DigitizerDriver::licel) {
+                meta.analog_input_range_mv = cfg_.digitizer.licel.input_range_mv;
+                if (cfg_.digitizer.licel.adc_bits != 0)
+                    meta.adc_bits = cfg_.digitizer.licel.adc_bits;
+            } else if (const auto* a = std::get_if<model::AnalogDetector>(&cfg_.scene.detector())) {
+                meta.analog_input_range_mv = a->input_range_mV;
+                meta.adc_bits = a->adc_bits;
             }
-        } else {
-            last_profile_file_.clear();
+            meta.stage_position_um = dev_->stage->snapshot(Axis::z).position_um.value_or(0.0);
+            // The operation completes once its file is written (or has failed: "file" null).
+            auto written = std::make_shared<std::string>();
+            // Copied before p is moved below (the order of the arguments' evaluation is
+            // unspecified).
+            drivers::AcquiredProfile profile = p.value();
+            write_on_disk_thread(
+                "recording the profile",
+                [this, written, profile = std::move(profile), meta] {
+                    std::filesystem::create_directories(store_.dir() / "profiles");
+                    *written = write_licel_file(store_.dir() / "profiles", profile, meta).string();
+                },
+                [this, written, done, p = std::move(p)]() mutable {
+                    last_profile_file_ = *written;
+                    done(std::move(p));
+                });
+            return;
         }
+        last_profile_file_.clear();
         done(std::move(p));
     });
 }
@@ -1088,11 +1117,8 @@ void Instrument::calibration_fit() {
             rec.duration_s = r.at("duration_s").to_number<double>();
             rec.stage_position_um = dev_->stage->snapshot(Axis::z).position_um.value_or(
                 std::numeric_limits<double>::quiet_NaN());
-            try {
-                store_.append_calibration(rec);
-            } catch (const std::exception& e) {
-                spdlog::error("saving the calibration failed: {}", e.what());
-            }
+            write_on_disk_thread("saving the calibration",
+                                 [this, rec] { store_.append_calibration(rec); });
             history_.push_back(rec);
             finish_operation(std::move(r));
             return;
@@ -1162,11 +1188,8 @@ void Instrument::calibration_target(double s0_um, double sigma_um, const json::o
             rec.stage_position_um = moved->at("position_um").is_null()
                                         ? rec.target_position_um
                                         : moved->at("position_um").to_number<double>();
-            try {
-                store_.append_calibration(rec);
-            } catch (const std::exception& e) {
-                spdlog::error("saving the calibration failed: {}", e.what());
-            }
+            write_on_disk_thread("saving the calibration",
+                                 [this, rec] { store_.append_calibration(rec); });
             history_.push_back(rec);
             // The monitor follows the new calibration; its first cycle is this fit.
             model::MonitorOptions o = cfg_.monitor.options;
@@ -1425,6 +1448,15 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
             return rpc(proto::kInvalidParams, "unknown stage fault '" + f + "'");
         return json::object{};
     }
+    if (a == "set_disk_delay") {
+        // A slow disk: every state or profile write waits this long first (on the disk
+        // thread), so that tests can prove that writes do not hold up the loop.
+        const auto* v = params.if_contains("s");
+        if (!v || !v->is_number() || v->to_number<double>() < 0.0 || v->to_number<double>() > 60.0)
+            return rpc(proto::kInvalidParams, "parameter 's' (0 to 60 seconds) is required");
+        sim_disk_delay_s_ = v->to_number<double>();
+        return json::object{};
+    }
     if (a == "stall_loop") {
         // Blocks the event loop on purpose, so that tests can prove that the watchdog
         // thread stops the laser and the stage when the loop stalls.
@@ -1436,7 +1468,8 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
         return json::object{};
     }
     return rpc(proto::kInvalidParams,
-               "unknown sim action '" + a + "' (status, set_inhibit, stage_fault, stall_loop)");
+               "unknown sim action '" + a +
+                   "' (status, set_inhibit, stage_fault, set_disk_delay, stall_loop)");
 }
 
 }  // namespace lidar::daemon

@@ -3,7 +3,9 @@
 // built from the configuration, the instrument state machine, and the long operations
 // (moves, homing, acquisitions, focus calibration). Everything here runs on the daemon's
 // event loop (one io_context thread): drivers complete through Post onto that loop, model
-// fits and scan plans run on a small worker pool and post their results back.
+// fits and scan plans run on a small worker pool and post their results back, and files
+// (state, recorded profiles) are written in order on a thread of their own, so that a slow
+// disk (an SD card's fsync can take seconds) neither stalls the API nor trips the watchdog.
 //
 // State: idle -> armed -> firing; acquiring and calibrating while those operations run;
 // fault latches (trigger disarmed, stage halted, operation ended) until fault.clear.
@@ -139,12 +141,20 @@ class Instrument {
                          std::function<void(drivers::Result<drivers::AcquiredProfile>)> done);
     void move_target_for(double s0_um, model::TargetMode mode, std::optional<double> q_um,
                          std::function<void(proto::Result<boost::json::object>)> done);
+    // Runs `write` on the disk thread, after every write queued before it; a failure is
+    // logged as "<what> failed: ...". `then` runs on the loop afterwards, failed or not.
+    void write_on_disk_thread(std::string what, std::function<void()> write,
+                              std::function<void()> then = {});
 
     const config::Config& cfg_;
     boost::asio::io_context& io_;
     Emit emit_;
     StateStore& store_;
     boost::asio::thread_pool workers_{1};
+    // The only user of store_ after start() (and before shutdown() joins it).
+    boost::asio::thread_pool disk_{1};
+    std::size_t pending_writes_ = 0;             // queued on disk_, not yet done (loop)
+    std::atomic<double> sim_disk_delay_s_{0.0};  // sim.control: a slow disk, per write
     std::unique_ptr<Devices> dev_;
     bool simulated_ = false;
     InstrumentState state_ = InstrumentState::idle;

@@ -453,6 +453,40 @@ TEST(Daemon, SigtermMidMoveHaltsTheStageAndSavesStateAndARestartReloadsTheCalibr
     EXPECT_EQ(again.terminate(), 0);
 }
 
+TEST(Daemon, ASlowDiskHoldsUpNeitherTheApiNorTheWatchdog) {
+    const auto dir = temp_dir("slowdisk");
+    Daemon d(dir);
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    json::object slow;
+    slow["action"] = "set_disk_delay";
+    slow["s"] = 2.5;
+    ASSERT_TRUE(c.call("sim.control", slow).contains("result"));
+    prepare(c);  // homing queues a write of the stage reference
+    // The write waits on the disk thread: the loop answers meanwhile, and past the watchdog's
+    // 1 s nothing stalled.
+    auto status = result(c.call("status.get"));
+    EXPECT_EQ(status.at("pending_writes").as_int64(), 1) << json::serialize(status);
+    EXPECT_FALSE(fs::exists(dir / "state" / "stage.json"));
+    std::this_thread::sleep_for(1500ms);
+    status = result(c.call("status.get"));
+    EXPECT_EQ(status.at("pending_writes").as_int64(), 1);
+    EXPECT_TRUE(status.at("fault").is_null()) << d.log();
+    // A recorded acquisition completes once its file is written, behind the stage reference.
+    json::object shots;
+    shots["shots"] = 200;
+    const auto id = operation_of(c.call("acquire.profile", shots));
+    const auto done = c.wait_note("operation.done", id, 30s);
+    ASSERT_TRUE(done) << d.log();
+    const auto& r = done->at("params").as_object().at("result").as_object();
+    ASSERT_TRUE(r.at("file").is_string()) << json::serialize(*done);
+    EXPECT_TRUE(fs::exists(std::string(r.at("file").as_string())));
+    EXPECT_TRUE(fs::exists(dir / "state" / "stage.json")) << "written in order";
+    EXPECT_EQ(result(c.call("status.get")).at("pending_writes").as_int64(), 0);
+    EXPECT_EQ(d.log().find("stalled"), std::string::npos) << d.log();
+    EXPECT_EQ(d.terminate(), 0);
+}
+
 TEST(Daemon, CheckConfigAndBadCommandLines) {
     const std::string bin = std::string(LIDAR_BIN_DIR) + "/lidar-focusd";
     EXPECT_EQ(WEXITSTATUS(std::system((bin + " --check-config " + std::string(LIDAR_SOURCE_DIR) +
