@@ -522,11 +522,14 @@ double percentile(const std::vector<double>& sorted, double p) {
 // Args: clients, timed requests per client, and for the paced runs the polling rate of each
 // client in Hz. One iteration is one whole run against a fresh daemon; the reported time is
 // the timed phase.
+enum class Load { back_to_back, paced, multiplexed };
+
 void run_benchmark(benchmark::State& state, const std::string& method, const char* expect,
-                   bool multiplexed = false) {
+                   Load load = Load::back_to_back) {
     const auto clients = static_cast<int>(state.range(0));
     const auto requests = static_cast<int>(state.range(1));
-    const double rate_hz = state.range(2) > 0 ? static_cast<double>(state.range(2)) : 0.0;
+    const double rate_hz = load == Load::paced ? static_cast<double>(state.range(2)) : 0.0;
+    const bool multiplexed = load == Load::multiplexed;
     std::optional<Daemon> daemon;
     try {
         daemon.emplace();
@@ -568,12 +571,12 @@ void BM_StatusGet(benchmark::State& state) {
 
 // 64 clients that each poll status.get at a fixed rate (see run_clients).
 void BM_StatusGetPaced(benchmark::State& state) {
-    run_benchmark(state, "status.get", "state");
+    run_benchmark(state, "status.get", "state", Load::paced);
 }
 
 // 64 connections from one event-driven client thread (see run_multiplexed).
 void BM_StatusGetOneClientThread(benchmark::State& state) {
-    run_benchmark(state, "status.get", "state", true);
+    run_benchmark(state, "status.get", "state", Load::multiplexed);
 }
 
 // The same round trip with a handler that does next to nothing: transport, framing, parsing
