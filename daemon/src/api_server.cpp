@@ -6,11 +6,11 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <array>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/local/stream_protocol.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/json.hpp>
-#include <array>
 #include <cstddef>
 #include <deque>
 #include <filesystem>
@@ -98,7 +98,14 @@ class Session : public std::enable_shared_from_this<Session> {
     std::deque<std::string> outbox_;
     bool writing_ = false;
     bool closing_ = false;
+    // An asynchronous reply (stage.sync) is outstanding: the lines after that request wait,
+    // so that replies go out in the order the requests came (API.md).
+    bool paused_ = false;
     proto::LineFramer framer_;
+
+    // Called (posted, never from inside handle_line) once the outstanding reply is sent:
+    // handles the lines that waited and reads on.
+    virtual void resume() = 0;
 
   protected:
     virtual void write_next() = 0;
@@ -134,7 +141,8 @@ struct ApiServer::Impl {
     // `scratch` is an arena for results that are serialised at once and never kept
     // (status.get); it is reset after each message.
     proto::Result<json::object> dispatch(Session& s, const proto::Request& r,
-                                         const json::storage_ptr& scratch, bool& async);
+                                         const json::storage_ptr& scratch, bool notification,
+                                         bool& async);
 
     // Backing store of that arena: the replies of status.get fit in it, so serving one
     // allocates only its reply line.
@@ -192,28 +200,42 @@ class SocketSession final : public Session {
   private:
     void read() {
         auto self = std::static_pointer_cast<SocketSession>(shared_from_this());
-        socket_.async_read_some(
-            asio::buffer(buffer_), [self](boost::system::error_code ec, std::size_t n) {
-                if (ec) {
-                    if (!self->closing_) self->close();
-                    return;
-                }
-                self->framer_.append(std::string_view(self->buffer_.data(), n));
-                while (auto line = self->framer_.next_view()) {
-                    self->server_.handle_line(*self, *line);
-                    if (self->closing_) return;
-                }
-                if (self->framer_.oversized()) {
-                    spdlog::warn("api: session {}: message longer than {} bytes; connection closed",
-                                 self->id(), self->framer_.max_line_bytes());
-                    self->send_and_close(proto::error_line(
-                        nullptr, proto::kOversizedMessage,
-                        fmt::format("message longer than {} bytes; closing the connection",
-                                    self->framer_.max_line_bytes())));
-                    return;
-                }
-                self->read();
-            });
+        socket_.async_read_some(asio::buffer(buffer_),
+                                [self](boost::system::error_code ec, std::size_t n) {
+                                    if (ec) {
+                                        if (!self->closing_) self->close();
+                                        return;
+                                    }
+                                    self->framer_.append(std::string_view(self->buffer_.data(), n));
+                                    self->handle_buffered();
+                                });
+    }
+
+    void resume() override {
+        paused_ = false;
+        if (!closing_) handle_buffered();
+    }
+
+    // Handles the complete lines buffered, then reads on; stops at a request whose reply is
+    // outstanding (resume() continues).
+    void handle_buffered() {
+        while (!paused_) {
+            const auto line = framer_.next_view();
+            if (!line) break;
+            server_.handle_line(*this, *line);
+            if (closing_) return;
+        }
+        if (paused_) return;
+        if (framer_.oversized()) {
+            spdlog::warn("api: session {}: message longer than {} bytes; connection closed", id(),
+                         framer_.max_line_bytes());
+            send_and_close(proto::error_line(
+                nullptr, proto::kOversizedMessage,
+                fmt::format("message longer than {} bytes; closing the connection",
+                            framer_.max_line_bytes())));
+            return;
+        }
+        read();
     }
 
     std::size_t write_now(std::string_view bytes) override {
@@ -304,19 +326,19 @@ void ApiServer::Impl::handle_line(Session& s, std::string_view line) {
         // A notification is executed like a request; JSON-RPC says it gets no answer.
         proto::Request as_request{nullptr, n->method, n->params};
         bool async = false;
-        (void)dispatch(s, as_request, scratch, async);
+        (void)dispatch(s, as_request, scratch, true, async);
         return;
     }
     auto* r = std::get_if<proto::Request>(&m);
     if (!r) return;  // responses from clients need no answer
     bool async = false;
-    auto result = dispatch(s, *r, scratch, async);
+    auto result = dispatch(s, *r, scratch, false, async);
     if (!async) reply(s, r->id, std::move(result));
 }
 
 proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::Request& r,
                                                       const json::storage_ptr& scratch,
-                                                      bool& async) {
+                                                      bool notification, bool& async) {
     const json::value& p = r.params;
     if (!p.is_null() && !p.is_object()) return proto::invalid_params("params must be an object");
     Instrument& in = *instrument;
@@ -401,12 +423,16 @@ proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::R
         if (!axis) return axis.error();
         auto pos = proto::get_optional_number(p, "position_um");
         if (!pos) return pos.error();
+        // Paused before the call: the reply may come at once, from inside it.
         async = true;
+        s.paused_ = true;
         auto self = s.shared_from_this();
         json::value id = r.id;
-        in.stage_sync(axis.value(), pos.value(), [this, self, id](proto::Result<json::object> res) {
-            reply(*self, id, std::move(res));
-        });
+        in.stage_sync(axis.value(), pos.value(),
+                      [this, self, id, notification](proto::Result<json::object> res) {
+                          if (!notification) reply(*self, id, std::move(res));
+                          asio::post(io, [self] { self->resume(); });
+                      });
         return json::object{};
     }
     if (m == "laser.arm") {

@@ -453,6 +453,43 @@ TEST(Daemon, SigtermMidMoveHaltsTheStageAndSavesStateAndARestartReloadsTheCalibr
     EXPECT_EQ(again.terminate(), 0);
 }
 
+TEST(Daemon, RepliesKeepTheOrderOfTheRequestsAcrossAnAsynchronousOne) {
+    Daemon d(temp_dir("order"));
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    // stage.sync is answered once the controller has taken the position. The requests
+    // pipelined behind it wait for it, and a notification gets no answer.
+    json::object at;
+    at["position_um"] = 1000.0;
+    json::object again;
+    again["position_um"] = 1500.0;
+    c.send_raw(
+        lidar::proto::request_line(1, "stage.sync", at) +
+        lidar::proto::request_line(2, "status.get", nullptr) +
+        "{\"jsonrpc\":\"2.0\",\"method\":\"stage.sync\",\"params\":{\"position_um\":1500.0}}\n" +
+        lidar::proto::request_line(3, "version.get", nullptr) +
+        lidar::proto::request_line(4, "stage.sync", again) +
+        lidar::proto::request_line(5, "status.get", nullptr));
+    const auto until = std::chrono::steady_clock::now() + 20s;
+    std::vector<json::object> replies;
+    for (int i = 0; i < 5; ++i) {
+        const auto line = c.read_line(until);
+        ASSERT_TRUE(line) << "reply " << i + 1 << " missing\n" << d.log();
+        replies.push_back(json::parse(*line).as_object());
+    }
+    for (std::size_t i = 0; i < replies.size(); ++i)
+        EXPECT_EQ(replies[i].at("id").as_int64(), static_cast<std::int64_t>(i + 1));
+    EXPECT_TRUE(result(replies[0]).at("trusted").as_bool());
+    const auto axis_after = [&](std::size_t i) {
+        return result(replies[i]).at("stage").as_object().at("axes").as_array()[0].as_object();
+    };
+    EXPECT_DOUBLE_EQ(num(axis_after(1).at("position_um")), 1000.0);
+    EXPECT_TRUE(axis_after(1).at("trusted").as_bool());
+    EXPECT_DOUBLE_EQ(num(axis_after(4).at("position_um")), 1500.0);
+    EXPECT_FALSE(c.read_line(std::chrono::steady_clock::now() + 300ms)) << "nothing more";
+    EXPECT_EQ(d.terminate(), 0);
+}
+
 TEST(Daemon, ASlowDiskHoldsUpNeitherTheApiNorTheWatchdog) {
     const auto dir = temp_dir("slowdisk");
     Daemon d(dir);
