@@ -107,6 +107,14 @@ ParsedMessage parse_response(const json::object& o) {
 // (the reply to status.get is written for every request of every client).
 constexpr std::string_view kHeader = "{\"jsonrpc\":\"2.0\"";
 
+// `{"jsonrpc":"2.0","id":ID`, the start of every line but a notification's.
+std::string line_with_id(const json::value& id) {
+    std::string line(kHeader);
+    line += ",\"id\":";
+    append_json(line, id);
+    return line;
+}
+
 }  // namespace
 
 ParsedMessage parse_message(std::string_view line) {
@@ -194,9 +202,7 @@ ParsedMessage parse_message(std::string_view line) {
 }
 
 std::string result_line(const json::value& id, const json::value& result) {
-    std::string line(kHeader);
-    line += ",\"id\":";
-    append_json(line, id);
+    std::string line = line_with_id(id);
     line += ",\"result\":";
     append_json(line, result);
     line += "}\n";
@@ -205,9 +211,7 @@ std::string result_line(const json::value& id, const json::value& result) {
 
 std::string error_line(const json::value& id, int code, std::string message,
                        std::optional<json::value> data) {
-    std::string line(kHeader);
-    line += ",\"id\":";
-    append_json(line, id);
+    std::string line = line_with_id(id);
     line += ",\"error\":{\"code\":";
     line += std::to_string(code);
     line += ",\"message\":";
@@ -236,9 +240,7 @@ std::string notification_line(std::string_view method, const json::value& params
 
 std::string request_line(const json::value& id, std::string_view method,
                          const json::value& params) {
-    std::string line(kHeader);
-    line += ",\"id\":";
-    append_json(line, id);
+    std::string line = line_with_id(id);
     line += ",\"method\":";
     append_json_string(line, method);
     if (!params.is_null()) {
