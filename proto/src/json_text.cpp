@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <string>
 
 #include "lidar/proto/message.hpp"
@@ -16,11 +17,13 @@ namespace json = boost::json;
 
 // Appends to a std::string through a pointer into storage grown ahead of the writes:
 // std::string's push_back and append check and grow on every call, and they are most of the
-// time of writing a reply that way. The string holds the written bytes again on destruction.
+// time of writing a reply that way. The string holds the written bytes again on destruction,
+// or, when an exception (std::bad_alloc) ends the write, what it held before.
 class Writer {
   public:
-    explicit Writer(std::string& out) : out_(out), used_(out.size()) {}
-    ~Writer() { out_.resize(used_); }
+    explicit Writer(std::string& out)
+        : out_(out), start_(out.size()), used_(start_), exceptions_(std::uncaught_exceptions()) {}
+    ~Writer() { out_.resize(std::uncaught_exceptions() > exceptions_ ? start_ : used_); }
     Writer(const Writer&) = delete;
     Writer& operator=(const Writer&) = delete;
 
@@ -48,7 +51,9 @@ class Writer {
     }
 
     std::string& out_;
+    std::size_t start_;
     std::size_t used_;
+    int exceptions_;
 };
 
 void write_double(Writer& w, double d) {

@@ -56,7 +56,12 @@ ParseFailure failure(int code, std::string message, json::value id = nullptr) {
 std::string quoted_json(const json::value& v) {
     std::string text = to_json(v);
     constexpr std::size_t kMaxShown = 40;
-    if (text.size() > kMaxShown) text = text.substr(0, kMaxShown) + "...";
+    if (text.size() > kMaxShown) {
+        // Cut at a character boundary: the message goes back to the client as UTF-8.
+        std::size_t cut = kMaxShown;
+        while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0U) == 0x80U) --cut;
+        text = text.substr(0, cut) + "...";
+    }
     return text;
 }
 

@@ -5,6 +5,7 @@ add_executable(proto_tests
   params_test.cpp
   framer_test.cpp
   methods_test.cpp
+  failing_allocation.cpp
 )
 target_link_libraries(proto_tests PRIVATE lidar::proto GTest::gmock GTest::gtest_main)
 target_compile_definitions(proto_tests PRIVATE

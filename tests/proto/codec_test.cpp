@@ -4,9 +4,12 @@
 #include <gtest/gtest.h>
 
 #include <boost/json.hpp>
+#include <new>
 #include <lidar/proto/message.hpp>
 #include <lidar/proto/methods.hpp>
 #include <system_error>
+
+#include "failing_allocation.hpp"
 
 namespace lidar::proto {
 namespace {
@@ -125,6 +128,40 @@ TEST(Codec, EveryByteIsEscapedAsJsonRequiresAndReadsBack) {
     EXPECT_EQ(to_json(json::value("\"")), R"("\"")");
     EXPECT_EQ(to_json(json::value("\\x\\")), R"("\\x\\")");
     EXPECT_EQ(to_json(json::value("")), R"("")");
+}
+
+TEST(Codec, AFailedAppendLeavesTheStringAsItWas) {
+    json::array big;
+    for (int i = 0; i < 2000; ++i) big.push_back(json::value("item " + std::to_string(i)));
+    const std::string expected = "PREFIX:" + to_json(big);
+    bool completed = false;
+    for (int n = 0; n < 64 && !completed; ++n) {
+        std::string out = "PREFIX:";
+        out.reserve(8);
+        lidar::test::fail_allocation_after(n);
+        try {
+            append_json(out, big);
+            completed = true;
+            EXPECT_EQ(out, expected);
+        } catch (const std::bad_alloc&) {
+            EXPECT_EQ(out, "PREFIX:") << "after failing allocation " << n;
+        }
+        lidar::test::fail_allocation_after(-1);
+    }
+    EXPECT_TRUE(completed);
+}
+
+TEST(Codec, ShortenedValuesInMessagesStayValidUtf8) {
+    std::string version;
+    for (int i = 0; i < 50; ++i) version += "\xC3\xA9";  // U+00E9, two bytes each
+    const ParseFailure f =
+        failure_of(R"({"jsonrpc":")" + version + R"(","id":1,"method":"status.get"})");
+    EXPECT_EQ(f.error.code, kInvalidRequest);
+    EXPECT_THAT(f.error.message, HasSubstr("..."));
+    const std::string reply = error_line(f.id, f.error);
+    // parse_message rejects invalid UTF-8: the reply reads back.
+    const Response r = as<Response>(parse_message(without_newline(reply)));
+    EXPECT_EQ(r.error->message, f.error.message);
 }
 
 TEST(Codec, LargeValuesAndAppendingKeepEveryByte) {
