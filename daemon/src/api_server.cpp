@@ -202,6 +202,13 @@ class SocketSession final : public Session {
         auto self = std::static_pointer_cast<SocketSession>(shared_from_this());
         socket_.async_read_some(asio::buffer(buffer_),
                                 [self](boost::system::error_code ec, std::size_t n) {
+                                    if (ec == asio::error::eof && !self->closing_) {
+                                        // The client is done sending (it may only have shut
+                                        // down its side): the replies queued go out first.
+                                        self->closing_ = true;
+                                        if (!self->writing_) self->close();
+                                        return;
+                                    }
                                     if (ec) {
                                         if (!self->closing_) self->close();
                                         return;

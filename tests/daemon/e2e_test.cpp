@@ -123,6 +123,7 @@ class Client {
     }
     ~Client() { close(fd_); }
     bool connected() const { return connected_; }
+    void shut_down_sending() { ::shutdown(fd_, SHUT_WR); }
     void close_now() {
         ::close(fd_);
         fd_ = -1;
@@ -719,6 +720,17 @@ TEST(Daemon, PipelinedRepliesLargerThanTheSocketBufferArriveWholeAndInOrder) {
         EXPECT_DOUBLE_EQ(r.at("q_um").to_number<double>(), 10.0 * id);
     }
     EXPECT_TRUE(result(c.call("status.get")).contains("state"));
+    // A client that shuts down its side after sending still gets every reply.
+    Client half(d.socket());
+    half.send_raw(batch);
+    half.shut_down_sending();
+    const auto until_half = std::chrono::steady_clock::now() + 20s;
+    for (int id = 1; id <= kRequests; ++id) {
+        const auto line = half.read_line(until_half);
+        ASSERT_TRUE(line) << "reply " << id << " lost after the half-close\n" << d.log();
+        EXPECT_EQ(json::parse(*line).as_object().at("id").as_int64(), id);
+    }
+    EXPECT_TRUE(half.closed_by_peer(5s));
     EXPECT_EQ(d.terminate(), 0);
 }
 
