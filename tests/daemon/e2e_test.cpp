@@ -724,6 +724,7 @@ TEST(Daemon, PipelinedRepliesLargerThanTheSocketBufferArriveWholeAndInOrder) {
     Client half(d.socket());
     half.send_raw(batch);
     half.shut_down_sending();
+    std::this_thread::sleep_for(1s);  // the daemon meets the end of input with replies queued
     const auto until_half = std::chrono::steady_clock::now() + 20s;
     for (int id = 1; id <= kRequests; ++id) {
         const auto line = half.read_line(until_half);
