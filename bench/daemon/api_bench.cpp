@@ -4,12 +4,13 @@
 //
 // Each benchmark run starts the daemon binary (LIDAR_BIN_DIR/lidar-focusd --simulate) as a
 // child process on a socket and state directory in a fresh temporary directory, and stops it
-// by its pid at the end. N client threads each open their own connection, send a warm-up of
-// status.get requests, wait for each other, then send a fixed number of status.get requests
-// back to back with one request outstanding per client. Each round trip (request written to
-// reply line complete) is timed with steady_clock; the counters are percentiles over every
-// timed request of the run, in microseconds, and the request rate of the timed phase. Every
-// reply is parsed and checked (after its round trip has been timed).
+// by its pid at the end. N clients each open their own connection, send a warm-up of
+// status.get requests, wait for each other, then send a fixed number of status.get requests,
+// one outstanding per client: back to back from N threads, back to back from one epoll thread,
+// or paced at a fixed polling rate per client. Each round trip (request written to reply line
+// complete) is timed with steady_clock; the counters are percentiles over every timed request
+// of the run, in microseconds, and the request rate of the timed phase. Every reply is checked
+// after its round trip has been timed (see check_reply).
 //
 // To show where the time goes, the runs also report the CPU time per request of the daemon
 // (all its threads, from /proc/PID/task/*/schedstat), the time it was runnable but waited for
@@ -21,6 +22,7 @@
 #include <poll.h>
 #include <signal.h>
 #include <sys/epoll.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/time.h>
@@ -223,20 +225,24 @@ class Daemon {
     pid_t pid_ = -1;
 };
 
-// How a reply is checked. full: parsed as JSON-RPC, a result object with the member
-// `expect` and the request's id. quick: the same facts read from the text the daemon writes
-// ({"jsonrpc":"2.0","id":ID,"result":{... "expect": ...}) without parsing it, so that 64
-// clients checking every reply do not take the CPU the daemon is being measured with (a full
-// parse of a status reply costs about as much as the daemon's handler). The warm-up and the
-// last reply of every client are checked in full.
+// How a reply is checked. full: parsed as JSON-RPC, a result object whose first member is
+// `expect`, and the request's id. quick: the same facts read from the text the daemon writes
+// ({"jsonrpc":"2.0","id":ID,"result":{"expect":...}}) without parsing it, so that 64 clients
+// checking every reply do not take the CPU the daemon is being measured with (a full parse of
+// a status reply costs about as much as the daemon's handler). The warm-up, every 16th reply
+// and the last reply of every client are checked in full.
 enum class Check { full, quick };
+
+Check check_for(std::size_t index, std::size_t count) {
+    return index % 16 == 0 || index + 1 == count ? Check::full : Check::quick;
+}
 
 void check_reply(const std::string& line, std::int64_t id, const char* expect, Check check) {
     if (check == Check::quick) {
-        const std::string head =
-            "{\"jsonrpc\":\"2.0\",\"id\":" + std::to_string(id) + ",\"result\":{";
-        if (line.compare(0, head.size(), head) != 0 || line.back() != '}' ||
-            line.find(std::string("\"") + expect + "\":", head.size()) == std::string::npos)
+        const std::string head = "{\"jsonrpc\":\"2.0\",\"id\":" + std::to_string(id) +
+                                 ",\"result\":{\"" + expect + "\":";
+        if (line.compare(0, head.size(), head) != 0 || line.size() < head.size() + 3 ||
+            line.compare(line.size() - 2, 2, "}}") != 0)
             throw std::runtime_error("unexpected reply to id " + std::to_string(id) + ": " + line);
         return;
     }
@@ -248,8 +254,9 @@ void check_reply(const std::string& line, std::int64_t id, const char* expect, C
     if (got == nullptr || *got != id)
         throw std::runtime_error("reply to another id (expected " + std::to_string(id) +
                                  "): " + line);
-    if (!response->result->is_object() || !response->result->as_object().contains(expect))
-        throw std::runtime_error(std::string("result without '") + expect + "': " + line);
+    if (!response->result->is_object() || response->result->as_object().empty() ||
+        response->result->as_object().begin()->key() != expect)
+        throw std::runtime_error(std::string("result not led by '") + expect + "': " + line);
 }
 
 // One client: its own connection, one request outstanding at a time.
@@ -347,8 +354,10 @@ double process_cpu_seconds() {
 // rate_hz > 0: each client polls at that rate, as a status display does, with the clients'
 // schedules spread evenly over one period; request k of a client is due at
 // start + phase + k / rate_hz and is sent then, or as soon as the previous reply is in if that
-// is later, and its latency is counted from when it was due (so a slow reply also counts
-// against the requests it delays, as wrk2 counts them).
+// is later. A request sent on time counts from when it was sent (not from when it was due: the
+// client's own late wake-up is not the daemon's). One held up by the previous reply counts
+// from when it was due, so a slow reply also counts against the requests it delays, as wrk2
+// counts them.
 RunResult run_clients(const Daemon& daemon, const std::string& method, const char* expect,
                       int clients, int requests, double rate_hz = 0.0) {
     const auto n_clients = static_cast<std::size_t>(clients);
@@ -364,6 +373,7 @@ RunResult run_clients(const Daemon& daemon, const std::string& method, const cha
         client_cpu_at_start = process_cpu_seconds();
         released = Clock::now();
     });
+    const std::chrono::duration<double> period(rate_hz > 0.0 ? 1.0 / rate_hz : 0.0);
     std::vector<std::thread> threads;
     threads.reserve(n_clients);
     for (std::size_t c = 0; c < n_clients; ++c) {
@@ -375,13 +385,15 @@ RunResult run_clients(const Daemon& daemon, const std::string& method, const cha
                 for (int i = 0; i < kWarmupRequests; ++i)
                     (void)client->call(method, expect, Check::full);
                 latencies[c].reserve(n_requests);
+                // Wake-ups from sleep_until as close to the schedule as the kernel allows
+                // (the default slack is 50 us).
+                if (rate_hz > 0.0) ::prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
                 arrived = true;
                 start.arrive_and_wait();
-                const auto t0 = Clock::now();
-                const std::chrono::duration<double> period(rate_hz > 0.0 ? 1.0 / rate_hz : 0.0);
+                const auto t0 = released;  // one schedule for all clients
                 const auto phase = period * (static_cast<double>(c) / static_cast<double>(clients));
                 for (std::size_t i = 0; i < n_requests; ++i) {
-                    const Check check = i + 1 == n_requests ? Check::full : Check::quick;
+                    const Check check = check_for(i, n_requests);
                     if (rate_hz <= 0.0) {
                         const auto rtt = client->call(method, expect, check);
                         latencies[c].push_back(
@@ -390,11 +402,13 @@ RunResult run_clients(const Daemon& daemon, const std::string& method, const cha
                     }
                     const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
                                               phase + period * static_cast<double>(i));
-                    std::this_thread::sleep_until(due);
+                    const bool held_up = Clock::now() > due;
+                    if (!held_up) std::this_thread::sleep_until(due);
                     const auto sent = Clock::now();
                     const auto rtt = client->call(method, expect, check);
+                    const auto latency = held_up ? sent + rtt - due : rtt;
                     latencies[c].push_back(
-                        std::chrono::duration<double, std::micro>(sent + rtt - due).count());
+                        std::chrono::duration<double, std::micro>(latency).count());
                 }
             } catch (const std::exception& e) {
                 errors[c] = e.what();
@@ -488,8 +502,9 @@ RunResult run_multiplexed(const Daemon& daemon, const std::string& method, const
                     const auto now = Clock::now();
                     result.latencies_us.push_back(
                         std::chrono::duration<double, std::micro>(now - c.sent).count());
-                    const bool last = c.done + 1 == requests;
-                    check_reply(*line, c.id, expect, last ? Check::full : Check::quick);
+                    check_reply(*line, c.id, expect,
+                                check_for(static_cast<std::size_t>(c.done),
+                                          static_cast<std::size_t>(requests)));
                     if (++c.done < requests)
                         send_next(c);
                     else
@@ -582,7 +597,7 @@ void BM_StatusGetOneClientThread(benchmark::State& state) {
 // The same round trip with a handler that does next to nothing: transport, framing, parsing
 // and the event loop.
 void BM_VersionGet(benchmark::State& state) {
-    run_benchmark(state, "version.get", "api");
+    run_benchmark(state, "version.get", "version");
 }
 
 // 1 client: the unloaded round trip. 64 clients: the acceptance case (max_clients is 64 in
@@ -595,8 +610,8 @@ BENCHMARK(BM_StatusGet)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
 
-// 64 clients polling at 100 Hz and at 500 Hz each: 6 400 and 32 000 requests/s in all, about
-// a tenth and a half of what the daemon answers back to back here.
+// 64 clients polling at 100 Hz and at 250 Hz each: 6 400 and 16 000 requests/s in all, about
+// a tenth and a quarter of what the daemon answers back to back here.
 BENCHMARK(BM_StatusGetPaced)
     ->ArgNames({"clients", "requests_per_client", "rate_hz"})
     ->Args({64, 300, 100})
