@@ -1281,7 +1281,15 @@ proto::Result<json::object> Instrument::efficiency(const std::vector<double>& z_
     if (z_m.empty() || z_m.size() > 100000)
         return rpc(proto::kInvalidParams, "parameter 'z_m' must hold 1 to 100000 altitudes");
     try {
-        const double q = q_um.value_or(0.0);
+        // Default: where the fiber is now, from the stage position and the last accepted
+        // calibration's s0 (q = sign (s - s0)); 0 (infinity focus) without either.
+        double q = 0.0;
+        if (q_um) {
+            q = *q_um;
+        } else if (const CalibrationRecord* good = last_good(history_)) {
+            if (const auto s = dev_->stage->snapshot(Axis::z).position_um)
+                q = cfg_.calibration.plan.sign * (*s - good->s0_um);
+        }
         const model::Scene scene = cfg_.scene.optics().with_q(q * 1e-6);
         model::ExactModel exact(scene);
         json::array eta;

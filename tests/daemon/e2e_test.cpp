@@ -275,6 +275,13 @@ TEST(Daemon, CalibrationRecoversTheHiddenFocusWithinThreeSigma) {
         num(status.at("stage").as_object().at("axes").as_array()[0].as_object().at("position_um")),
         num(r.at("target_position_um")), 2.0);
     EXPECT_EQ(result(c.call("focus.history")).at("calibrations").as_array().size(), 1u);
+    // The model, asked without q, uses where the fiber is now: the target's q (away from the
+    // infinity focus for max-capture, so that the default is told apart from q = 0).
+    ASSERT_GT(std::abs(num(r.at("target_q_um"))), 10.0) << json::serialize(r);
+    json::object z;
+    z["z_m"] = json::array{1000.0};
+    const auto eta = result(c.call("model.efficiency", z));
+    EXPECT_NEAR(num(eta.at("q_um")), num(r.at("target_q_um")), 2.0) << json::serialize(eta);
     EXPECT_EQ(d.terminate(), 0);
 }
 
