@@ -60,6 +60,17 @@ TEST(LidarctlStatus, PrintsEveryPartForPeople) {
     EXPECT_THAT(r.out, HasSubstr("calibration:  s0 1234.500 um, sigma 3.250 um, ok, target "
                                  "max-capture at 1284.500 um"));
     EXPECT_THAT(r.out, HasSubstr("monitor:      enabled, no alarm"));
+    EXPECT_THAT(r.out, Not(HasSubstr("disk:"))) << "nothing pending, nothing shown";
+    EXPECT_SCRIPT_FOLLOWED(server);
+}
+
+TEST(LidarctlStatus, ShowsFileWritesThatWaitForTheDisk) {
+    json::value s = canned_status();
+    s.as_object()["pending_writes"] = 3;
+    FakeServer server({{"status.get", json::object{}, s, {}, {}, {}}});
+    const CtlRun r = run_lidarctl({"--socket", server.path(), "status"});
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_THAT(r.out, HasSubstr("disk:         3 file writes pending"));
     EXPECT_SCRIPT_FOLLOWED(server);
 }
 

@@ -176,6 +176,10 @@ void print_status(std::FILE* out, const json::value& s) {
     print_line(out, std::string("monitor:      ") +
                         (truthy(member(m, "enabled")) ? "enabled" : "disabled") +
                         (truthy(member(m, "alarm")) ? ", ALARM" : ", no alarm"));
+    // Files queued for the disk: shown while there are any (a slow disk).
+    const json::value& pending = member(s, "pending_writes");
+    if (pending.is_number() && pending.to_number<double>() > 0)
+        print_line(out, "disk:         " + num(pending, 0) + " file writes pending");
 }
 
 // ----------------------------------------------------------------------------------------
