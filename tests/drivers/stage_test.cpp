@@ -275,6 +275,20 @@ TEST(FocusStage, StallLatchesAFaultAndDistrustsThePosition) {
     EXPECT_TRUE(rig.move(250).result.ok());
 }
 
+TEST(FocusStage, AnAlarmThatPersistsAfterResetFailsTheRecovery) {
+    Rig rig;
+    rig.home_ok();
+    rig.mechanism->inject(MechanismFault::broken, 0x42);
+    const Status st = wait_status([&](auto h) { rig.stage->recover(Axis::z, h); });
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().code, errc::device_alarm);
+    EXPECT_NE(st.error().message.find("0x42 persists after reset"), std::string::npos)
+        << st.error().message;
+    rig.mechanism->inject(MechanismFault::repair);
+    EXPECT_TRUE(wait_status([&](auto h) { rig.stage->recover(Axis::z, h); }).ok());
+    EXPECT_EQ(rig.stage->snapshot(Axis::z).state, DeviceState::active);
+}
+
 // A controller that does not detect stalls itself: the motion layer sees no progress.
 class SilentStall final : public AxisController {
   public:

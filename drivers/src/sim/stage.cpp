@@ -173,6 +173,7 @@ void SimStageMechanism::preset_position(double counter_um) {
 void SimStageMechanism::reset_alarm() {
     std::lock_guard lock(m_);
     advance_locked(Clock::now());
+    if (broken_) return;
     if (stalled_ && alarm_code_ == kStallAlarm) stalled_ = false;  // the obstruction cleared
     alarm_ = false;
     alarm_code_ = 0;
@@ -244,6 +245,16 @@ void SimStageMechanism::inject(MechanismFault fault, double magnitude) {
             velocity_ = 0.0;
             alarm_ = true;
             alarm_code_ = static_cast<std::uint32_t>(magnitude);
+            break;
+        case MechanismFault::broken:
+            moving_ = homing_ = false;
+            velocity_ = 0.0;
+            alarm_ = true;
+            alarm_code_ = static_cast<std::uint32_t>(magnitude);
+            broken_ = true;
+            break;
+        case MechanismFault::repair:
+            broken_ = false;
             break;
         case MechanismFault::power_loss:
             moving_ = homing_ = false;

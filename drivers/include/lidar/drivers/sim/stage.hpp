@@ -51,6 +51,8 @@ enum class MechanismFault : std::uint8_t {
     lost_steps,  // on the next move the carriage slips by `magnitude` um, undetected
     alarm,       // a controller alarm (code = magnitude), motion stops
     power_loss,  // the controller restarts: counter 0, not homed, position_lost latched
+    broken,      // a controller alarm (code = magnitude) that no reset clears until repair
+    repair,      // the broken drive is mended: the next reset clears its alarm
 };
 
 struct MechanismState {
@@ -113,6 +115,7 @@ class SimStageMechanism {
     bool stalled_ = false;
     double pending_slip_um_ = 0.0;
     bool alarm_ = false;
+    bool broken_ = false;  // MechanismFault::broken: reset_alarm() leaves the alarm set
     std::uint32_t alarm_code_ = 0;
     bool homed_ = false;
     bool position_lost_ = false;
