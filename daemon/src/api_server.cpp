@@ -140,6 +140,23 @@ struct ApiServer::Impl {
     }
     // `scratch` is an arena for results that are serialised at once and never kept
     // (status.get); it is reset after each message.
+    // For a method that answers later: `start` is called with the callback that replies (not
+    // to a notification) and then lets the session go on with the lines after the request.
+    // The session is paused before `start`: the reply may come at once, from inside it.
+    template <class Start>
+    void reply_later(Session& s, const json::value& request_id, bool notification, bool& async,
+                     Start&& start) {
+        async = true;
+        s.paused_ = true;
+        auto self = s.shared_from_this();
+        std::function<void(proto::Result<json::object>)> done =
+            [this, self, id = json::value(request_id),
+             notification](proto::Result<json::object> res) {
+                if (!notification) reply(*self, id, std::move(res));
+                asio::post(io, [self] { self->resume(); });
+            };
+        start(std::move(done));
+    }
     proto::Result<json::object> dispatch(Session& s, const proto::Request& r,
                                          const json::storage_ptr& scratch, bool notification,
                                          bool& async);
@@ -430,16 +447,8 @@ proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::R
         if (!axis) return axis.error();
         auto pos = proto::get_optional_number(p, "position_um");
         if (!pos) return pos.error();
-        // Paused before the call: the reply may come at once, from inside it.
-        async = true;
-        s.paused_ = true;
-        auto self = s.shared_from_this();
-        json::value id = r.id;
-        in.stage_sync(axis.value(), pos.value(),
-                      [this, self, id, notification](proto::Result<json::object> res) {
-                          if (!notification) reply(*self, id, std::move(res));
-                          asio::post(io, [self] { self->resume(); });
-                      });
+        reply_later(s, r.id, notification, async,
+                    [&](auto done) { in.stage_sync(axis.value(), pos.value(), done); });
         return json::object{};
     }
     if (m == "laser.arm") {
@@ -554,7 +563,8 @@ proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::R
     }
     if (m == "fault.clear") {
         LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.clear_fault();
+        reply_later(s, r.id, notification, async, [&](auto done) { in.clear_fault(done); });
+        return json::object{};
     }
     if (m == "config.get") {
         LIDAR_CHECK(proto::check_params(p, m, {}));

@@ -414,37 +414,74 @@ void Instrument::latch_fault(const drivers::Error& error, const std::string& whe
     set_state_from_conditions("fault");
 }
 
-proto::Result<json::object> Instrument::clear_fault() {
-    if (!fault_) {
+void Instrument::clear_fault(std::function<void(proto::Result<json::object>)> reply) {
+    const auto state_now = [this] {
         json::object r;
         r["state"] = to_string(state_);
         return r;
+    };
+    if (!fault_) {
+        reply(state_now());
+        return;
     }
-    for (Axis a : dev_->stage->axes()) {
-        if (dev_->stage->snapshot(a).state == drivers::DeviceState::error)
-            dev_->stage->recover(a, [this, a](drivers::Status st) {
-                // A cause that persists latches the fault again.
-                if (!st)
-                    latch_fault(st.error(),
-                                fmt::format("stage axis {} (recover)", drivers::to_string(a)));
-            });
+    if (clearing_fault_) {
+        reply(rpc(proto::kBusy, "a fault.clear is in progress"));
+        return;
     }
     if (dev_->trigger->status().state == drivers::DeviceState::error) {
         if (Status st = dev_->trigger->recover(); !st)
-            return rpc(proto::kFaultLatched,
-                       "the laser trigger's fault persists: " + st.error().describe());
+            return reply(proto::device_error(
+                st.error().code, "the laser trigger's fault persists: " + st.error().describe()));
     }
-    if (dev_->digitizer->status().state == drivers::DeviceState::error) {
-        dev_->digitizer->open([this](drivers::Status st) {
-            if (!st) latch_fault(st.error(), "digitizer");
+    // The devices in error recover on their own threads; the fault stays latched until every
+    // one has, and the first that does not gives the reply's reason.
+    struct Pending {
+        std::size_t left = 0;
+        std::optional<drivers::Error> failed;
+        std::string where;
+    };
+    auto pending = std::make_shared<Pending>();
+    auto finish = [this, pending, reply, state_now] {
+        if (--pending->left > 0) return;
+        clearing_fault_ = false;
+        if (pending->failed) {
+            spdlog::warn("fault.clear: {} still in error: {}", pending->where,
+                         pending->failed->describe());
+            reply(proto::device_error(
+                pending->failed->code,
+                "the fault persists: " + pending->where + ": " + pending->failed->describe()));
+            return;
+        }
+        if (fault_) {
+            spdlog::info("fault cleared: {}", fault_->message);
+            fault_.reset();
+            set_state_from_conditions("fault cleared");
+        }
+        reply(state_now());
+    };
+    auto record = [pending](std::string where, const drivers::Status& st) {
+        if (!st && !pending->failed) {
+            pending->failed = st.error();
+            pending->where = std::move(where);
+        }
+    };
+    std::vector<Axis> axes;
+    for (Axis a : dev_->stage->axes())
+        if (dev_->stage->snapshot(a).state == drivers::DeviceState::error) axes.push_back(a);
+    const bool digitizer = dev_->digitizer->status().state == drivers::DeviceState::error;
+    pending->left = axes.size() + (digitizer ? 1 : 0) + 1;  // + 1: released below
+    clearing_fault_ = true;
+    for (Axis a : axes)
+        dev_->stage->recover(a, [record, finish, a](drivers::Status st) {
+            record(fmt::format("stage axis {}", drivers::to_string(a)), st);
+            finish();
         });
-    }
-    spdlog::info("fault cleared: {}", fault_->message);
-    fault_.reset();
-    set_state_from_conditions("fault cleared");
-    json::object r;
-    r["state"] = to_string(state_);
-    return r;
+    if (digitizer)
+        dev_->digitizer->open([record, finish](drivers::Status st) {
+            record("digitizer", st);
+            finish();
+        });
+    finish();
 }
 
 json::object Instrument::status(json::storage_ptr sp) const {
@@ -1439,7 +1476,8 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
         const auto* v = params.if_contains("fault");
         if (!v || !v->is_string() || dev_->mechanisms.empty())
             return rpc(proto::kInvalidParams,
-                       "parameter 'fault' (stall, alarm, power-loss, lost-steps) is required");
+                       "parameter 'fault' (stall, alarm, power-loss, lost-steps, broken, repair) "
+                       "is required");
         const std::string f(v->as_string());
         auto& mech = dev_->mechanisms.front().second;
         if (f == "stall")
@@ -1448,6 +1486,10 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
             mech->inject(drivers::sim::MechanismFault::alarm, 0x42);
         else if (f == "power-loss")
             mech->inject(drivers::sim::MechanismFault::power_loss);
+        else if (f == "broken")
+            mech->inject(drivers::sim::MechanismFault::broken, 0x43);
+        else if (f == "repair")
+            mech->inject(drivers::sim::MechanismFault::repair);
         else if (f == "lost-steps") {
             const auto* um = params.if_contains("um");  // slip of the next move, default 50 um
             mech->inject(drivers::sim::MechanismFault::lost_steps,

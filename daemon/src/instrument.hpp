@@ -111,7 +111,10 @@ class Instrument {
     [[nodiscard]] boost::json::object monitor() const;
     proto::Result<boost::json::object> efficiency(const std::vector<double>& z_m,
                                                   std::optional<double> q_um) const;
-    proto::Result<boost::json::object> clear_fault();
+    // Recovers the devices in error; the fault is cleared, and {"state"} replied, once all
+    // have. -32000 naming the device when one has not (the fault stays latched), -32001
+    // while another fault.clear runs. `reply` runs on the loop, at once or later.
+    void clear_fault(std::function<void(proto::Result<boost::json::object>)> reply);
     // Simulated hardware only (sim.* methods): the simulator's explicit fault-injection
     // and observation API, for dry runs and end-to-end tests.
     proto::Result<boost::json::object> sim_control(const boost::json::object& params);
@@ -169,6 +172,7 @@ class Instrument {
     std::string last_profile_file_;  // of the last recorded acquisition
     std::optional<model::FocusFit> last_fit_;
     bool shut_down_ = false;
+    bool clearing_fault_ = false;  // a fault.clear waits for device recoveries
     std::unique_ptr<boost::asio::steady_timer> monitor_timer_;
     std::uint64_t monitor_cycles_ = 0;
     std::string monitor_last_;  // what the last cycle did, for monitor.get

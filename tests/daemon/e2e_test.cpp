@@ -498,6 +498,46 @@ TEST(Daemon, RepliesKeepTheOrderOfTheRequestsAcrossAnAsynchronousOne) {
     EXPECT_EQ(d.terminate(), 0);
 }
 
+TEST(Daemon, FaultClearWaitsForTheDevicesAndKeepsTheFaultWhileItsCausePersists) {
+    Daemon d(temp_dir("clear"));
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    prepare(c);
+    json::object broken;
+    broken["action"] = "stage_fault";
+    broken["fault"] = "broken";
+    ASSERT_TRUE(c.call("sim.control", broken).contains("result"));
+    json::object move;
+    move["position_um"] = 500.0;
+    c.call("stage.move", move);  // meets the alarm
+    ASSERT_TRUE(c.wait_note("fault", std::nullopt, 10s)) << d.log();
+    // The drive's alarm survives the reset: the reply says so and the fault stays.
+    const auto refused = c.call("fault.clear");
+    EXPECT_EQ(error_code(refused), -32000) << json::serialize(refused);
+    const std::string why(refused.at("error").as_object().at("message").as_string());
+    EXPECT_NE(why.find("persists"), std::string::npos) << why;
+    EXPECT_NE(why.find("stage axis z"), std::string::npos) << why;
+    EXPECT_EQ(result(c.call("status.get")).at("state").as_string(), "fault");
+    EXPECT_EQ(error_code(c.call("laser.arm")), -32003);
+    // Mended: the same request clears it, and the axis has to be homed again.
+    json::object repair;
+    repair["action"] = "stage_fault";
+    repair["fault"] = "repair";
+    ASSERT_TRUE(c.call("sim.control", repair).contains("result"));
+    const auto cleared = c.call("fault.clear");
+    EXPECT_EQ(result(cleared).at("state").as_string(), "idle") << json::serialize(cleared);
+    const auto status = result(c.call("status.get"));
+    EXPECT_TRUE(status.at("fault").is_null());
+    EXPECT_FALSE(status.at("stage")
+                     .as_object()
+                     .at("axes")
+                     .as_array()[0]
+                     .as_object()
+                     .at("trusted")
+                     .as_bool());
+    EXPECT_EQ(d.terminate(), 0);
+}
+
 TEST(Daemon, ASlowDiskHoldsUpNeitherTheApiNorTheWatchdog) {
     const auto dir = temp_dir("slowdisk");
     Daemon d(dir);
