@@ -247,6 +247,13 @@ void prepare(Client& c) {
     ASSERT_TRUE(c.call("laser.arm").contains("result"));
 }
 
+// sim.control stage_fault on the first axis; `extra` adds parameters (e.g. "um").
+bool inject_stage_fault(Client& c, std::string_view fault, json::object extra = {}) {
+    extra["action"] = "stage_fault";
+    extra["fault"] = fault;
+    return c.call("sim.control", std::move(extra)).contains("result");
+}
+
 double num(const json::value& v) {
     return v.to_number<double>();
 }
@@ -326,10 +333,7 @@ TEST(Daemon, AFaultMidCalibrationStopsTriggerAndStageAndIsReported) {
             std::string::npos)
             break;
     }
-    json::object fault;
-    fault["action"] = "stage_fault";
-    fault["fault"] = "alarm";
-    ASSERT_TRUE(c.call("sim.control", fault).contains("result"));
+    ASSERT_TRUE(inject_stage_fault(c, "alarm"));
     const auto done = c.wait_note("operation.done", id, 30s);
     ASSERT_TRUE(done) << d.log();
     EXPECT_FALSE(done->at("params").as_object().at("ok").as_bool());
@@ -503,10 +507,7 @@ TEST(Daemon, FaultClearWaitsForTheDevicesAndKeepsTheFaultWhileItsCausePersists) 
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
-    json::object broken;
-    broken["action"] = "stage_fault";
-    broken["fault"] = "broken";
-    ASSERT_TRUE(c.call("sim.control", broken).contains("result"));
+    ASSERT_TRUE(inject_stage_fault(c, "broken"));
     json::object move;
     move["position_um"] = 500.0;
     c.call("stage.move", move);  // meets the alarm
@@ -520,10 +521,7 @@ TEST(Daemon, FaultClearWaitsForTheDevicesAndKeepsTheFaultWhileItsCausePersists) 
     EXPECT_EQ(result(c.call("status.get")).at("state").as_string(), "fault");
     EXPECT_EQ(error_code(c.call("laser.arm")), -32003);
     // Mended: the same request clears it, and the axis has to be homed again.
-    json::object repair;
-    repair["action"] = "stage_fault";
-    repair["fault"] = "repair";
-    ASSERT_TRUE(c.call("sim.control", repair).contains("result"));
+    ASSERT_TRUE(inject_stage_fault(c, "repair"));
     const auto cleared = c.call("fault.clear");
     EXPECT_EQ(result(cleared).at("state").as_string(), "idle") << json::serialize(cleared);
     const auto status = result(c.call("status.get"));
@@ -638,10 +636,8 @@ TEST(Daemon, TheMonitorRunsDitherCyclesAndRaisesADriftAlarm) {
     // The fiber slips 400 um on the next move (lost steps the controller cannot see): the
     // monitor's s0 drifts by about ten of its cycle sigmas and the drift alarm is raised.
     json::object slip;
-    slip["action"] = "stage_fault";
-    slip["fault"] = "lost-steps";
     slip["um"] = 400.0;
-    ASSERT_TRUE(c.call("sim.control", slip).contains("result"));
+    ASSERT_TRUE(inject_stage_fault(c, "lost-steps", slip));
     const auto alarm = c.wait_note("monitor.alarm", std::nullopt, 90s);
     ASSERT_TRUE(alarm) << json::serialize(result(c.call("monitor.get"))) << d.log();
     EXPECT_TRUE(alarm->at("params").as_object().at("raised").as_bool());
