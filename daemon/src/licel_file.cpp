@@ -219,6 +219,29 @@ std::optional<double> to_double(std::string_view s) {
     return value;
 }
 
+// A fixed-width field of decimal digits only ("07", "2026"). from_chars alone would also
+// take a minus sign (and to_int a plus), which no Licel time field has.
+std::optional<int> digits(std::string_view s) {
+    if (s.empty() || s.size() > 4) return std::nullopt;
+    int value = 0;
+    for (const char c : s) {
+        if (c < '0' || c > '9') return std::nullopt;
+        value = value * 10 + (c - '0');
+    }
+    return value;
+}
+
+// The years every second of which Clock::time_point holds (1678..2261 with libstdc++'s
+// nanoseconds since 1970): header times are accepted in these years only.
+constexpr int year_of(std::chrono::sys_days d) {
+    return static_cast<int>(std::chrono::year_month_day{d}.year());
+}
+constexpr int first_year =
+    year_of(std::chrono::ceil<std::chrono::days>(Clock::time_point::min())) + 1;
+constexpr int last_year =
+    year_of(std::chrono::floor<std::chrono::days>(Clock::time_point::max())) - 1;
+static_assert(first_year <= 1970 && last_year >= 2100, "a clock too narrow for lidar data");
+
 bool looks_like_date(std::string_view s) {
     return s.size() == 10 && s[2] == '/' && s[5] == '/';
 }
@@ -242,24 +265,37 @@ struct Header {
         if (!v) fail(std::string(field) + " \"" + std::string(token) + "\" is not a number");
         return *v;
     }
+    // "dd/mm/yyyy hh:mm:ss" as a time point. Every field is checked before any arithmetic:
+    // a year outside what Clock::time_point holds would overflow its conversion to the
+    // clock's nanoseconds (undefined behaviour, a wrong time in practice).
     Clock::time_point time(std::string_view date, std::string_view clock, const char* field) const {
         using namespace std::chrono;
-        const auto bad = [&] {
-            fail(std::string(field) + " \"" + std::string(date) + " " + std::string(clock) +
-                 "\" is not dd/mm/yyyy hh:mm:ss");
-        };
+        const std::string text =
+            std::string(field) + " \"" + std::string(date) + " " + std::string(clock) + "\"";
         if (!looks_like_date(date) || clock.size() != 8 || clock[2] != ':' || clock[5] != ':') {
-            bad();
+            fail(text + " is not dd/mm/yyyy hh:mm:ss");
         }
-        const auto dd = to_int<unsigned>(date.substr(0, 2));
-        const auto mm = to_int<unsigned>(date.substr(3, 2));
-        const auto yyyy = to_int<int>(date.substr(6, 4));
-        const auto h = to_int<int>(clock.substr(0, 2));
-        const auto m = to_int<int>(clock.substr(3, 2));
-        const auto s = to_int<int>(clock.substr(6, 2));
-        if (!dd || !mm || !yyyy || !h || !m || !s || *h > 23 || *m > 59 || *s > 60) bad();
-        const year_month_day ymd{year{*yyyy}, month{*mm}, day{*dd}};
-        if (!ymd.ok()) bad();
+        const auto dd = digits(date.substr(0, 2));
+        const auto mm = digits(date.substr(3, 2));
+        const auto yyyy = digits(date.substr(6, 4));
+        const auto h = digits(clock.substr(0, 2));
+        const auto m = digits(clock.substr(3, 2));
+        const auto s = digits(clock.substr(6, 2));
+        if (!dd || !mm || !yyyy || !h || !m || !s) fail(text + " is not dd/mm/yyyy hh:mm:ss");
+        const auto out_of_range = [&](const char* name, int value, int lo, int hi) {
+            if (value < lo || value > hi) {
+                fail(text + ": " + name + " " + std::to_string(value) + " is outside " +
+                     std::to_string(lo) + ".." + std::to_string(hi));
+            }
+        };
+        out_of_range("year", *yyyy, first_year, last_year);
+        out_of_range("month", *mm, 1, 12);
+        out_of_range("hour", *h, 0, 23);
+        out_of_range("minute", *m, 0, 59);
+        out_of_range("second", *s, 0, 60);  // 60: a leap second, as UTC writes it
+        const year_month_day ymd{year{*yyyy}, month{static_cast<unsigned>(*mm)},
+                                 day{static_cast<unsigned>(*dd)}};
+        if (!ymd.ok()) fail(text + ": day " + std::to_string(*dd) + " is not in that month");
         return sys_days{ymd} + hours{*h} + minutes{*m} + seconds{*s};
     }
 };

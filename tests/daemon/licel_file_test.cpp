@@ -330,6 +330,49 @@ TEST(LicelFileParser, ReportsTheLineOrOffsetOfAMalformedFile) {
                 ::testing::ThrowsMessage<std::runtime_error>(HasSubstr("f: line 2: missing")));
 }
 
+// Header times far outside what the clock holds used to overflow the conversion to its
+// nanoseconds (UBSan: signed integer overflow; otherwise a wrong start time, silently);
+// signs slipped through as digits. Each is now a format error naming the field.
+TEST(LicelFileParser, RejectsDatesAndTimesOutOfRangeNamingTheField) {
+    const std::string good =
+        format_licel_file("a2631512.345678", reference_profile(), reference_metadata());
+    const std::string start = "15/03/2026 12:34:56";
+    const std::string stop = "15/03/2026 12:35:06";
+    const auto with = [&](const std::string& from, const std::string& to) {
+        std::string bytes = good;
+        bytes.replace(bytes.find(from), from.size(), to);
+        return bytes;
+    };
+    const struct {
+        std::string from, to, message;
+    } cases[] = {
+        {start, "15/03/9999 12:34:56",
+         "f: line 2: start time \"15/03/9999 12:34:56\": year 9999 is outside"},
+        {stop, "15/03/0000 12:35:06",
+         "f: line 2: stop time \"15/03/0000 12:35:06\": year 0 is outside"},
+        {start, "15/03/2026 24:34:56",
+         "start time \"15/03/2026 24:34:56\": hour 24 is outside 0..23"},
+        {start, "15/03/2026 12:60:56", "start time \"15/03/2026 12:60:56\": minute 60 is outside"},
+        {start, "15/03/2026 12:34:61", "start time \"15/03/2026 12:34:61\": second 61 is outside"},
+        {start, "15/00/2026 12:34:56", "start time \"15/00/2026 12:34:56\": month 0 is outside"},
+        {start, "31/04/2026 12:34:56", "start time \"31/04/2026 12:34:56\": day 31 is not in"},
+        {start, "15/03/2026 -1:34:56", "start time \"15/03/2026 -1:34:56\" is not dd/mm/yyyy"},
+        {start, "15/03/-999 12:34:56", "start time \"15/03/-999 12:34:56\" is not dd/mm/yyyy"},
+        {start, "+5/03/2026 12:34:56", "start time \"+5/03/2026 12:34:56\" is not dd/mm/yyyy"},
+    };
+    for (const auto& c : cases) {
+        EXPECT_THAT([&] { (void)parse_licel_file(with(c.from, c.to), "f"); },
+                    ::testing::ThrowsMessage<std::runtime_error>(HasSubstr(c.message)))
+            << c.to;
+    }
+
+    // The ends of the accepted range, a leap second included, parse to the exact time.
+    const LicelFile early = parse_licel_file(with(start, "01/01/1678 00:00:00"), "f");
+    EXPECT_EQ(early.start, sys_days{1678y / January / 1});
+    const LicelFile late = parse_licel_file(with(stop, "31/12/2261 23:59:60"), "f");
+    EXPECT_EQ(late.stop, sys_days{2262y / January / 1});
+}
+
 TEST(LicelFileParser, ReadOfAMissingFileNamesThePath) {
     ScratchDir dir;
     const auto path = dir.path() / "nothing";
