@@ -1,9 +1,10 @@
 cmake_minimum_required(VERSION 3.25)
 project(lidar-focus VERSION 0.1.0 LANGUAGES CXX)
 
-# Executables of every preset land in build/bin so that scripts, tests and users find
-# them in one place (build/bin/lidar-model, later build/bin/lidar-focusd).
-# LIDAR_OUTPUT_DIRECTORY moves them for a second, side-by-side build tree.
+# Where executables land. The release preset keeps build/bin, where the README, the
+# scripts and users find them (build/bin/lidar-focusd); every other preset sets
+# build/<preset>/bin so that building it never replaces the release binaries. The tests
+# find the executables of their own tree through this variable.
 set(LIDAR_OUTPUT_DIRECTORY ${PROJECT_SOURCE_DIR}/build/bin CACHE PATH "Where executables land")
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${LIDAR_OUTPUT_DIRECTORY})
 set(CMAKE_CXX_STANDARD 20)
