@@ -19,9 +19,29 @@ option(LIDAR_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(LIDAR_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(LIDAR_WERROR "Treat compiler warnings as errors" OFF)
 
+# The model is the project's number crunching: the calibration's scan planning alone (an
+# exchange search, model/src/plan.cpp) takes about a second optimised and over 30 s
+# unoptimised, too slow for the end-to-end tests' time limits in Debug and sanitizer
+# builds. Those presets turn this on; it keeps the build type's debug info and asserts,
+# and the sanitizers stay on.
+option(LIDAR_OPTIMIZE_MODEL "Compile lidar::model with -O2 whatever the build type" OFF)
 option(LIDAR_BUILD_FUZZERS "Build libFuzzer executables (clang; instruments every target)" OFF)
 
 include(cmake/LidarWarnings.cmake)
+
+# Sanitizers for every target of the tree (the asan and tsan presets): compiled in and
+# linked, frames kept for readable reports. UBSan stops at its first finding (ASan and
+# TSan fail the process by themselves), so that undefined behaviour fails the test that
+# hit it instead of scrolling by in its output.
+set(LIDAR_SANITIZE "" CACHE STRING
+    "Sanitizers for every target, as for -fsanitize= (e.g. address,undefined or thread)")
+if(LIDAR_SANITIZE)
+  add_compile_options(-fsanitize=${LIDAR_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${LIDAR_SANITIZE})
+  if(LIDAR_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+endif()
 
 if(LIDAR_BUILD_FUZZERS)
   # Coverage instrumentation for the code under test, everywhere; tests/fuzz links the

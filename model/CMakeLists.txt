@@ -21,3 +21,8 @@ target_compile_features(lidar_model PUBLIC cxx_std_20)
 # multiply-add contraction (which aarch64 or -march=native builds would otherwise do).
 target_compile_options(lidar_model PRIVATE -ffp-contract=off)
 lidar_set_warnings(lidar_model)
+# Optimised even in Debug and sanitizer builds when asked (LIDAR_OPTIMIZE_MODEL, see the
+# top-level CMakeLists.txt); the later -O2 overrides the build type's -O0.
+if(LIDAR_OPTIMIZE_MODEL)
+  target_compile_options(lidar_model PRIVATE -O2)
+endif()
