@@ -210,10 +210,12 @@ Status PulseEngine::start(double rate_hz) {
     {
         std::lock_guard lock(mutex_);
         if (Status can = check_can_fire("start"); !can) return can;
-        if (!std::isfinite(rate_hz) || rate_hz <= 0.0 || rate_hz > config_.max_rate_hz) {
-            return make_error(errc::invalid_argument, config_.name + ": rate " + number(rate_hz) +
-                                                          " Hz outside (0, " +
-                                                          number(config_.max_rate_hz) + "] Hz");
+        // Written so that NaN fails too.
+        if (!(rate_hz >= kMinTriggerRateHz && rate_hz <= config_.max_rate_hz)) {
+            return make_error(errc::invalid_argument,
+                              config_.name + ": rate_hz = " + number(rate_hz) + " outside [" +
+                                  number(kMinTriggerRateHz) + ", " +
+                                  number(config_.max_rate_hz) + "] Hz");
         }
         Result<bool> inhibit = read_inhibit_locked(events);
         if (!inhibit) {
@@ -353,8 +355,15 @@ void PulseEngine::deliver(Events events) noexcept {
 }
 
 PulseEngine::Clock::duration PulseEngine::real(double device_seconds) const noexcept {
-    return std::chrono::duration_cast<Clock::duration>(
-        std::chrono::duration<double>(device_seconds / config_.time_scale));
+    // Saturates instead of overflowing: a double too large for the clock's integer ticks
+    // converts to an undefined (in practice very negative) duration, which would make every
+    // pulse due at once. A day is beyond any period or width that start() accepts, and
+    // adding it to a steady_clock time point cannot overflow.
+    constexpr double longest_s = 86400.0;
+    const double real_s = device_seconds / config_.time_scale;
+    if (!(real_s < longest_s)) return std::chrono::hours(24);
+    if (!(real_s > 0.0)) return Clock::duration::zero();
+    return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(real_s));
 }
 
 PulseEngine::Clock::time_point PulseEngine::next_pulse_due() const noexcept {

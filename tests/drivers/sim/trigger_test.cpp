@@ -6,6 +6,7 @@
 #include <poll.h>
 
 #include <atomic>
+#include <limits>
 #include <lidar/drivers/sim/trigger.hpp>
 #include <memory>
 #include <random>
@@ -120,6 +121,38 @@ TEST(SimTrigger, RateOutOfRangeIsAnInvalidArgument) {
     EXPECT_EQ(rig.trigger->start(1000.0).error().code, errc::invalid_argument);
     EXPECT_FALSE(rig.trigger->status().firing);
     EXPECT_EQ(rig.trigger->pulses_emitted(), 0U);
+}
+
+// Vanishing, negative and non-finite rates are refused before anything fires: the period
+// of 1e-300 Hz once overflowed the clock and fired as fast as the thread could run.
+TEST(SimTrigger, RatesOutsideTheAcceptedRangeFireNothing) {
+    Rig rig;
+    rig.open_and_arm();
+    for (const double rate : {1e-300, 2e-11, 1e-4, 0.0, -0.0, -1.0, 1e308, 1e9,
+                              std::numeric_limits<double>::quiet_NaN(),
+                              std::numeric_limits<double>::infinity(),
+                              -std::numeric_limits<double>::infinity(),
+                              std::numeric_limits<double>::denorm_min()}) {
+        SCOPED_TRACE("rate_hz " + std::to_string(rate));
+        const Status st = rig.trigger->start(rate);
+        ASSERT_FALSE(st.ok());
+        EXPECT_EQ(st.error().code, errc::invalid_argument);
+        EXPECT_NE(st.error().message.find("rate_hz"), std::string::npos) << st.error().message;
+    }
+    std::this_thread::sleep_for(50ms);
+    EXPECT_FALSE(rig.trigger->status().firing);
+    EXPECT_EQ(rig.trigger->pulses_emitted(), 0U);
+}
+
+// The slowest accepted rate fires its first pulse, then waits its (long) period.
+TEST(SimTrigger, SlowestAcceptedRateFiresOncePerPeriod) {
+    Rig rig;
+    rig.open_and_arm();
+    ASSERT_TRUE(rig.trigger->start(kMinTriggerRateHz).ok());
+    std::this_thread::sleep_for(200ms);
+    EXPECT_TRUE(rig.trigger->status().firing);
+    EXPECT_LE(rig.trigger->pulses_emitted(), 1U);
+    rig.trigger->stop();
 }
 
 TEST(SimTrigger, StartWhileInhibitedIsRefused) {

@@ -23,6 +23,10 @@
 
 namespace lidar::drivers {
 
+// The slowest pulse train a trigger accepts: one pulse per 1000 s. Slower "rates" are not a
+// lidar's, and the periods of vanishing ones (1e-300 Hz) overflow any clock.
+inline constexpr double kMinTriggerRateHz = 1e-3;
+
 struct TriggerStatus {
     DeviceState state = DeviceState::unconfigured;
     bool armed = false;
@@ -59,8 +63,9 @@ class LaserTrigger {
     virtual Status arm() = 0;
     // active -> inactive; stops any train.
     virtual void disarm() noexcept = 0;
-    // Starts a pulse train (rate within the driver's configured range).
-    // errc::not_armed, errc::inhibited, errc::faulted, errc::invalid_argument.
+    // Starts a pulse train at rate_hz, which must lie within [kMinTriggerRateHz, the
+    // driver's max_rate_hz]: anything else (0, negative, NaN, 1e-300, above the maximum) is
+    // errc::invalid_argument and nothing fires. errc::not_armed, errc::inhibited, errc::faulted, errc::invalid_argument.
     virtual Status start(double rate_hz) = 0;
     virtual void stop() noexcept = 0;
     // One pulse, with the same checks as start().
