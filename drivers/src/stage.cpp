@@ -90,7 +90,21 @@ class FocusStage::AxisWorker {
         return id;
     }
 
+    // A sync declares where the carriage is now, so it must not wait behind (or run
+    // beside) a move or homing that will put the carriage somewhere else: refused at once.
     void sync(std::optional<double> position_um, StatusHandler done) {
+        bool busy = false;
+        {
+            std::lock_guard lock(m_);
+            busy = !stopping_ && (motion_queued_ || snap_.moving || snap_.homing);
+        }
+        if (busy) {
+            deliver_status(std::move(done),
+                           Status(err(errc::busy,
+                                      "cannot sync while a move or homing is in progress; halt "
+                                      "it or wait for its move-done")));
+            return;
+        }
         enqueue(SyncCmd{position_um, std::move(done)});
     }
 
@@ -753,6 +767,13 @@ class FocusStage::AxisWorker {
         auto rb = poll();
         if (!rb) return rb.error();
         if (rb->busy) return err(errc::busy, "cannot sync while the axis moves");
+        // A trusted position outside the soft limits would let the next move drive the
+        // carriage onto the limit switch: the declared (or confirmed) position must lie
+        // inside them, like every target.
+        const double declared = position_um.value_or(rb->position_um + offset_um_);
+        if (declared < s_.min_um || declared > s_.max_um)
+            return err(errc::soft_limit, fmt::format("sync position {} um outside the soft limits {}",
+                                                     fmt_um(declared), limits_text()));
         if (position_um) {
             if (caps_.can_set_position) {
                 if (Status st = c_->set_position(*position_um); !st) {

@@ -409,6 +409,57 @@ TEST(FocusStage, SyncDeclaresThePositionAndRestoresTrust) {
     EXPECT_NEAR(rig.mechanism->physical_position_um() - physical, 500.0, 0.2);
 }
 
+// A sync outside the soft limits would make a position trusted from which the next move
+// drives onto the limit switch: refused, and the axis stays as it was.
+TEST(FocusStage, SyncOutsideTheSoftLimitsIsRefused) {
+    for (const bool can_preset : {true, false}) {
+        SCOPED_TRACE(can_preset ? "controller presets" : "offset in the motion layer");
+        sim::SimAxisControllerSettings link;
+        link.can_set_position = can_preset;
+        Rig rig({}, {}, link);  // soft limits +-5000 um
+        for (const double p : {9000.0, -9000.0, 5000.5, 1e15, 1e308, -1e308}) {
+            SCOPED_TRACE(p);
+            const Status st = wait_status([&](auto h) { rig.stage->sync(Axis::z, p, h); });
+            ASSERT_FALSE(st.ok());
+            EXPECT_EQ(st.error().code, errc::soft_limit);
+            EXPECT_NE(st.error().message.find("soft limits"), std::string::npos);
+            EXPECT_FALSE(rig.stage->snapshot(Axis::z).trusted);
+        }
+        EXPECT_TRUE(wait_status([&](auto h) { rig.stage->sync(Axis::z, 5000.0, h); }).ok());
+        EXPECT_EQ(rig.mechanism->moves_started(), 0U);
+    }
+}
+
+// Confirming the reported position (no value) is held to the same limits.
+TEST(FocusStage, ConfirmingAPositionOutsideTheSoftLimitsIsRefused) {
+    AxisMotionSettings m;
+    m.min_um = 1000.0;
+    m.max_um = 3000.0;
+    SimAxisSettings at_zero;
+    at_zero.start_position_um = 0.0;
+    Rig rig(at_zero, m);
+    const Status st = wait_status([&](auto h) { rig.stage->sync(Axis::z, std::nullopt, h); });
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().code, errc::soft_limit);
+    EXPECT_FALSE(rig.stage->snapshot(Axis::z).trusted);
+}
+
+// A sync sent while homing runs would be executed after it and declare the homed carriage
+// to be elsewhere: refused at once.
+TEST(FocusStage, SyncDuringHomingIsRefused) {
+    SimAxisSettings away;
+    away.start_position_um = 2500.0;  // homing takes about a second
+    Rig rig(away);
+    const std::uint64_t id = rig.stage->home(Axis::z, rig.done.handler());
+    const Status st = wait_status([&](auto h) { rig.stage->sync(Axis::z, 2500.0, h); });
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().code, errc::busy);
+    const MoveDone d = rig.done.wait_for(id);
+    ASSERT_TRUE(d.result.ok()) << d.result.error().describe();
+    EXPECT_NEAR(*rig.stage->snapshot(Axis::z).position_um, rig.mechanism->physical_position_um(),
+                1.0);
+}
+
 TEST(FocusStage, EveryRequestGetsExactlyOneMoveDone) {
     Rig rig;
     rig.home_ok();

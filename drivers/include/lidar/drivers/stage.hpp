@@ -120,7 +120,9 @@ class FocusStage {
     std::uint64_t move_relative(Axis axis, double delta_um, MoveHandler done);
     std::uint64_t home(Axis axis, MoveHandler done);
     // Declares the current position to be position_um (nullopt: the reported position
-    // is confirmed as it is), and trusts it again.
+    // is confirmed as it is), and trusts it again. Refused with errc::soft_limit when that
+    // position lies outside the soft limits, and with errc::busy while a move or homing
+    // is queued or running (the carriage is about to be somewhere else).
     void sync(Axis axis, std::optional<double> position_um, StatusHandler done);
     // Decelerating stop of the axis (or of all axes); the running move ends cancelled.
     void halt(Axis axis) noexcept;
