@@ -16,6 +16,7 @@ configure_file(src/default_config.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/default_con
 add_library(lidar_config
   src/config.cpp
   src/error.cpp
+  src/text_file.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_config.cpp
 )
 add_library(lidar::config ALIAS lidar_config)

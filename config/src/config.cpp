@@ -20,6 +20,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <lidar/config/config.hpp>
+#include <lidar/config/text_file.hpp>
 #include <limits>
 #include <sstream>
 #include <unordered_map>
@@ -888,12 +889,25 @@ MonitorConfig read_monitor(Section& top) {
     return m;
 }
 
+// Why `path` is not a clean absolute path, or empty: "." and ".." components are refused,
+// so that what a reader of the file sees ("/var/lib/../../etc" looks like /var/lib) is where
+// the service writes.
+std::string unclean_path(const std::string& path) {
+    if (path.empty() || path.front() != '/') return "must be an absolute path";
+    for (const auto& part : std::filesystem::path(path)) {
+        if (part == "..") return "must not contain \"..\" components";
+        if (part == ".") return "must not contain \".\" components";
+    }
+    return {};
+}
+
 ApiConfig read_api(Section& top) {
     Section s = top.sub("api");
     ApiConfig a;
     a.unix_socket = s.text("unix_socket", a.unix_socket);
-    if (a.unix_socket.empty() || a.unix_socket.front() != '/' || a.unix_socket.size() > 107)
+    if (a.unix_socket.size() > 107)
         s.fail_key("unix_socket", "must be an absolute path of at most 107 characters");
+    if (const auto why = unclean_path(a.unix_socket); !why.empty()) s.fail_key("unix_socket", why);
     // The mode: an octal string ("0660") or a TOML integer (0o660); emitted as a string.
     unsigned mode = a.socket_mode;
     if (s.is_string("socket_mode")) {
@@ -916,11 +930,23 @@ ApiConfig read_api(Section& top) {
     a.tcp_address = s.text("tcp_address", a.tcp_address);
     a.tcp_port = s.integer_as<int>("tcp_port", a.tcp_port, 1, 65535);
     a.operator_token_file = s.text("operator_token_file", a.operator_token_file);
+    if (!a.operator_token_file.empty()) {
+        if (const auto why = unclean_path(a.operator_token_file); !why.empty())
+            s.fail_key("operator_token_file", why);
+    }
     a.max_message_bytes = s.integer_as<std::size_t>("max_message_bytes", a.max_message_bytes, 1024,
                                                     16 << 20, "bytes");
     a.max_clients = s.integer_as<std::size_t>("max_clients", a.max_clients, 1, 4096);
+    a.max_tcp_clients = s.integer_as<std::size_t>("max_tcp_clients", a.max_tcp_clients, 1, 4096);
+    a.max_tcp_clients_per_address = s.integer_as<std::size_t>(
+        "max_tcp_clients_per_address", a.max_tcp_clients_per_address, 1, 4096);
     a.max_queued_messages =
         s.integer_as<std::size_t>("max_queued_messages", a.max_queued_messages, 1, 1'000'000);
+    a.max_queued_bytes = s.integer_as<std::size_t>("max_queued_bytes", a.max_queued_bytes,
+                                                   64 << 10, 1 << 30, "bytes");
+    a.line_timeout_s = s.number("line_timeout_s", a.line_timeout_s, closed(0.1, 3600.0, "s"));
+    a.tcp_idle_timeout_s =
+        s.number("tcp_idle_timeout_s", a.tcp_idle_timeout_s, closed(1.0, 86400.0, "s"));
     s.finish();
     if (a.tcp_enabled && a.tcp_address.empty()) s.fail_key("tcp_address", "must not be empty");
     return a;
@@ -1078,8 +1104,7 @@ Config build(const toml::table& root, const Context& ctx) {
 
     Section sv = top.sub("service");
     const std::string state_dir = sv.text("state_dir", c.state_dir.string());
-    if (state_dir.empty() || state_dir.front() != '/')
-        sv.fail_key("state_dir", "must be an absolute path");
+    if (const auto why = unclean_path(state_dir); !why.empty()) sv.fail_key("state_dir", why);
     c.state_dir = state_dir;
     sv.finish();
 
@@ -1121,19 +1146,18 @@ Config parse(std::string_view toml_text, const std::string& source,
 }
 
 Config load(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
-    std::ifstream in(file, std::ios::binary);
-    if (!in) {
-        const int err = errno;
+    std::string text;
+    try {
+        text = read_regular_file(file, max_config_bytes);
+    } catch (const FileError& e) {
+        // FileError's text starts with the path; ConfigError names it itself.
+        const std::string what = e.what();
+        const std::string prefix = file.string() + ": ";
         throw ConfigError(file.string(), 0, 0, "",
-                          std::string("cannot open the configuration file: ") +
-                              (err != 0 ? std::strerror(err) : "unknown error"));
+                          "cannot read the configuration file: " +
+                              (what.starts_with(prefix) ? what.substr(prefix.size()) : what));
     }
-    std::ostringstream text;
-    text << in.rdbuf();
-    if (in.bad()) {
-        throw ConfigError(file.string(), 0, 0, "", "cannot read the configuration file");
-    }
-    return parse(text.str(), file.string(), overrides);
+    return parse(text, file.string(), overrides);
 }
 
 Config default_config(const std::vector<std::string>& overrides) {

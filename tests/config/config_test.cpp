@@ -2,6 +2,8 @@
 // the error reports (file, line, column, key, allowed range) for broken documents and
 // overrides.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -423,6 +425,71 @@ TEST(Overrides, DriverErrorsAfterOverride) {
                              "stage.axis.0.modbus.kind=rtu", "stage.axis.0.modbus.baud=12345"});
     EXPECT_EQ(e.key(), "stage.axis.0.modbus");
     EXPECT_TRUE(contains(e.message(), "baud = 12345")) << e.what();
+}
+
+// --- hostile files and values ---------------------------------------------------------------
+
+// A configuration path that is a FIFO once hung --check-config, /dev/zero grew it without
+// bound: only regular files of at most max_config_bytes are read, and the error names why.
+TEST(HostileFiles, OnlyARegularFileOfBoundedSizeIsRead) {
+    const auto dir = std::filesystem::temp_directory_path() /
+                     ("lidar_config_test_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(dir);
+    std::filesystem::create_directories(dir);
+    const auto fifo = dir / "fifo.toml";
+    ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+    const auto zero = dir / "zero.toml";
+    std::filesystem::create_symlink("/dev/zero", zero);
+    const auto big = dir / "big.toml";
+    {
+        std::ofstream out(big);
+        out << "# a comment\n";
+    }
+    std::filesystem::resize_file(big, cfg::max_config_bytes + 1);
+    const std::vector<std::pair<std::filesystem::path, std::string>> cases = {
+        {dir, "a directory"},
+        {fifo, "a FIFO"},
+        {zero, "a character device"},
+        {big, "larger than"}};
+    for (const auto& [path, why] : cases) {
+        SCOPED_TRACE(path.string());
+        try {
+            (void)cfg::load(path);
+            ADD_FAILURE() << "accepted";
+        } catch (const ConfigError& e) {
+            EXPECT_EQ(e.file(), path.string());
+            EXPECT_TRUE(contains(e.what(), why)) << e.what();
+            EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line";
+        }
+    }
+    std::filesystem::remove_all(dir);
+}
+
+// "/var/lib/../../etc" reads like a place under /var/lib: paths with "." or ".." parts are
+// refused where the service writes or listens.
+TEST(HostileValues, PathsWithDotComponentsAreRefused) {
+    const std::vector<std::pair<std::string, std::string>> cases = {
+        {"service.state_dir=/var/lib/../../etc", "service.state_dir"},
+        {"service.state_dir=/var/lib/./lidar", "service.state_dir"},
+        {"service.state_dir=relative/dir", "service.state_dir"},
+        {"api.unix_socket=/run/../etc/passwd", "api.unix_socket"},
+        {"api.operator_token_file=/etc/lidar/../shadow", "api.operator_token_file"}};
+    for (const auto& [override_text, key] : cases) {
+        SCOPED_TRACE(override_text);
+        const auto e = error_of(default_text(), {override_text});
+        EXPECT_EQ(e.key(), key) << e.what();
+    }
+    EXPECT_NO_THROW((void)cfg::default_config({"service.state_dir=/var/lib/lidar-focusd"}));
+}
+
+// A 10 MB value is not echoed back in full: messages are cut, and say by how much.
+TEST(HostileValues, HugeValuesAreCutInMessages) {
+    const std::string huge(10'000'000, 'a');
+    const auto e = error_of(default_text(), {"logging.level=" + huge});
+    EXPECT_LT(std::string(e.what()).size(), 1200U);
+    EXPECT_TRUE(contains(e.what(), "more bytes")) << e.what();
+    const auto key = error_of(default_text(), {huge + "=1"});
+    EXPECT_LT(std::string(key.what()).size(), 1200U);
 }
 
 TEST(DriverNames, ToString) {

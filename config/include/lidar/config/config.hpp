@@ -134,8 +134,18 @@ struct ApiConfig {
     int tcp_port = 7373;
     std::string operator_token_file;  // TCP clients presenting this token may control
     std::size_t max_message_bytes = 65536;
-    std::size_t max_clients = 64;
-    std::size_t max_queued_messages = 1024;  // per client; a slower subscriber is dropped
+    // Sessions per listener: the Unix socket (the local operator) and TCP count apart, so
+    // that TCP clients, however many, never take the operator's place.
+    std::size_t max_clients = 64;               // Unix-socket sessions
+    std::size_t max_tcp_clients = 16;           // TCP sessions
+    std::size_t max_tcp_clients_per_address = 4;
+    std::size_t max_queued_messages = 1024;     // per client; a slower subscriber is dropped
+    std::size_t max_queued_bytes = 8U << 20U;   // per client, likewise
+    // A line begun must end within this time (a client sending 1 byte/s is closed).
+    double line_timeout_s = 10.0;
+    // A TCP session that has not authenticated, has not subscribed and sent no request for
+    // this long is closed.
+    double tcp_idle_timeout_s = 300.0;
 };
 
 // [logging]
@@ -168,7 +178,10 @@ struct Config {
 // Parses TOML text. `source` names it in errors. Throws ConfigError.
 Config parse(std::string_view toml_text, const std::string& source,
              const std::vector<std::string>& overrides = {});
-// Reads and parses a file. Throws ConfigError (also for a missing or unreadable file).
+// The largest configuration file load() reads (a commented one is a few kB).
+inline constexpr std::size_t max_config_bytes = 1U << 20U;
+// Reads and parses a file. Throws ConfigError (also for a missing or unreadable file, one
+// that is not a regular file, e.g. a FIFO or /dev/zero, or one over max_config_bytes).
 Config load(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
 // The embedded default configuration's text (commented TOML).
 std::string_view default_config_text() noexcept;
