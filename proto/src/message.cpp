@@ -69,6 +69,13 @@ bool valid_id(const json::value& id) {
     return id.is_string() || id.is_number();
 }
 
+// A request's id is echoed back exactly: a string, or an integer that fits 64 bits. A
+// number the parser holds as a double (1.5, 1e999, 2^70) would come back changed (1e999 as
+// null, 2^70 rounded), so it is refused.
+bool valid_request_id(const json::value& id) {
+    return id.is_string() || id.is_int64() || id.is_uint64();
+}
+
 ParsedMessage parse_response(const json::object& o) {
     const json::value* id = o.if_contains("id");
     if (id == nullptr) return failure(kInvalidRequest, "a response must have an id");
@@ -164,7 +171,7 @@ ParsedMessage parse_message(std::string_view line) {
 
     // The id is read first so that later failures can be answered with it.
     const json::value* id = o.if_contains("id");
-    json::value reply_id = (id != nullptr && valid_id(*id)) ? *id : json::value(nullptr);
+    json::value reply_id = (id != nullptr && valid_request_id(*id)) ? *id : json::value(nullptr);
 
     const json::value* version = o.if_contains("jsonrpc");
     if (version == nullptr) {
@@ -180,9 +187,15 @@ ParsedMessage parse_message(std::string_view line) {
         if (o.contains("result") || o.contains("error")) return parse_response(o);
         return failure(kInvalidRequest, "missing method", reply_id);
     }
-    if (id != nullptr && !valid_id(*id)) {
+    if (id != nullptr && !valid_request_id(*id)) {
         return failure(kInvalidRequest,
-                       "id must be a number or a string, got " + std::string(type_name(*id)));
+                       id->is_double()
+                           ? "id must be a string or an integer of at most 64 bits, got " +
+                                 quoted_json(*id) +
+                                 " (a fraction, an exponent or out of range: it would not "
+                                 "come back unchanged)"
+                           : "id must be a string or an integer, got " +
+                                 std::string(type_name(*id)));
     }
     if (!method->is_string()) {
         return failure(kInvalidRequest,

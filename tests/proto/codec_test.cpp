@@ -55,9 +55,27 @@ TEST(Codec, StringIdsAndAbsentParams) {
     EXPECT_EQ(r.id, json::value("abc"));
     EXPECT_TRUE(r.params.is_null());
     const Request arr =
-        as<Request>(parse_message(R"({"jsonrpc":"2.0","id":1.5,"method":"m","params":[1,2]})"));
-    EXPECT_EQ(arr.id, json::value(1.5));
+        as<Request>(parse_message(R"({"jsonrpc":"2.0","id":-9,"method":"m","params":[1,2]})"));
+    EXPECT_EQ(arr.id, json::value(-9));
     EXPECT_TRUE(arr.params.is_array());
+    const Request big = as<Request>(
+        parse_message(R"({"jsonrpc":"2.0","id":18446744073709551615,"method":"m"})"));
+    EXPECT_EQ(big.id, json::value(18446744073709551615ULL));
+}
+
+// An id is echoed back exactly, so one the parser can only hold as a double (a fraction,
+// an exponent, beyond 64 bits, 1e999) is an invalid request answered with id null, and the
+// method is not run.
+TEST(Codec, IdsThatWouldNotComeBackUnchangedAreInvalid) {
+    for (const std::string id : {"1.5", "1e999", "-1e999", "1180591620717411303424",
+                                 "123456789012345678901", "1e3", "null", "true", "[1]"}) {
+        SCOPED_TRACE(id);
+        const auto f = as<ParseFailure>(
+            parse_message(R"({"jsonrpc":"2.0","id":)" + id + R"(,"method":"laser.start"})"));
+        EXPECT_EQ(f.error.code, kInvalidRequest);
+        EXPECT_TRUE(f.id.is_null());
+        EXPECT_NE(f.error.message.find("id must be"), std::string::npos) << f.error.message;
+    }
 }
 
 TEST(Codec, NotificationRoundTrip) {
@@ -251,13 +269,13 @@ INSTANTIATE_TEST_SUITE_P(
         Malformed{R"({"jsonrpc":2,"id":1,"method":"m"})", kInvalidRequest,
                   "\"jsonrpc\" must be \"2.0\", got 2", true},
         Malformed{R"({"jsonrpc":"2.0","id":true,"method":"m"})", kInvalidRequest,
-                  "id must be a number or a string, got boolean"},
+                  "id must be a string or an integer, got boolean"},
         Malformed{R"({"jsonrpc":"2.0","id":null,"method":"m"})", kInvalidRequest,
-                  "id must be a number or a string, got null"},
+                  "id must be a string or an integer, got null"},
         Malformed{R"({"jsonrpc":"2.0","id":{"a":1},"method":"m"})", kInvalidRequest,
-                  "id must be a number or a string, got object"},
+                  "id must be a string or an integer, got object"},
         Malformed{R"({"jsonrpc":"2.0","id":[1],"method":"m"})", kInvalidRequest,
-                  "id must be a number or a string, got array"},
+                  "id must be a string or an integer, got array"},
         Malformed{R"({"jsonrpc":"2.0","id":1})", kInvalidRequest, "missing method", true},
         Malformed{R"({"jsonrpc":"2.0","id":1,"method":5})", kInvalidRequest,
                   "method must be a string, got number", true},

@@ -88,6 +88,8 @@ inline constexpr auto kNotifications = std::to_array<NotificationInfo>({
     {"laser.inhibit", false, "the laser-inhibit input changed"},
     {"monitor.alarm", false, "the misalignment monitor raised or cleared an alarm"},
     {"fault", false, "a fault was latched"},
+    {"storage.error", false, "a file write failed; it is kept and retried"},
+    {"storage.written", false, "a write that had failed is now on disk"},
 });
 
 /// The entry of `name`, or nullptr. Any thread; does not throw.
