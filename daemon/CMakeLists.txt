@@ -8,6 +8,7 @@ find_package(spdlog REQUIRED)
 add_library(lidar_daemon_core STATIC
   src/licel_file.cpp
   src/persistence.cpp
+  src/disk_writer.cpp
   src/time_text.cpp
   src/instrument.cpp
   src/api_server.cpp

@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include <array>
+#include <boost/asio/steady_timer.hpp>
+#include <chrono>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/local/stream_protocol.hpp>
 #include <boost/asio/write.hpp>
@@ -15,11 +17,13 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <lidar/config/text_file.hpp>
 #include <lidar/proto/error_codes.hpp>
 #include <lidar/proto/framer.hpp>
 #include <lidar/proto/message.hpp>
 #include <lidar/proto/methods.hpp>
 #include <lidar/proto/params.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <unordered_map>
@@ -47,18 +51,6 @@ bool same_secret(std::string_view a, std::string_view b) noexcept {
         diff = static_cast<unsigned char>(diff | (x ^ y));
     }
     return diff == 0;
-}
-
-std::string read_token(const std::string& path) {
-    std::ifstream in(path);
-    if (!in) throw std::runtime_error("api: cannot read the operator token file " + path);
-    std::string token;
-    std::getline(in, token);
-    while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
-    if (token.size() < 16)
-        throw std::runtime_error("api: the operator token in " + path +
-                                 " is shorter than 16 characters");
-    return token;
 }
 
 std::optional<model::TargetMode> parse_target(const std::string& s) {
@@ -89,10 +81,16 @@ class Session : public std::enable_shared_from_this<Session> {
         return all_events_ || events_.count(std::string(method)) > 0;
     }
 
+    using Clock = std::chrono::steady_clock;
+
     ApiServer::Impl& server_;
     SessionId id_;
     bool tcp_;
+    std::string peer_;  // TCP: the client's address (limits and lockouts go by it)
     bool authenticated_ = false;
+    std::size_t queued_bytes_ = 0;  // in outbox_
+    Clock::time_point last_request_ = Clock::now();
+    std::optional<Clock::time_point> partial_since_;  // a line begun and not yet ended
     bool all_events_ = false;
     std::set<std::string> events_;
     std::deque<std::string> outbox_;
@@ -127,9 +125,35 @@ struct ApiServer::Impl {
     std::unordered_map<SessionId, std::shared_ptr<Session>> sessions;
     SessionId next_id = 1;
     bool stopped = false;
+    std::unique_ptr<asio::steady_timer> sweep_timer;
+
+    // Wrong operator tokens by client address: a burst locks the address out for a while,
+    // and is logged once when it starts and once when the lockout begins.
+    struct AuthFailures {
+        std::deque<Session::Clock::time_point> recent;  // within auth_window
+        Session::Clock::time_point locked_until{};
+        std::size_t refused_while_locked = 0;
+    };
+    static constexpr std::chrono::seconds auth_window{60};
+    static constexpr std::size_t auth_failures_to_lock = 10;
+    static constexpr std::chrono::seconds auth_lockout{60};
+    static constexpr std::chrono::milliseconds auth_failure_delay{1000};
+    std::unordered_map<std::string, AuthFailures> auth_failures;
 
     void accept_unix();
     void accept_tcp();
+    std::size_t count_sessions(bool tcp, const std::string* peer = nullptr) const {
+        std::size_t n = 0;
+        for (const auto& [id, session] : sessions)
+            if (session->tcp() == tcp && (!peer || session->peer_ == *peer)) ++n;
+        return n;
+    }
+    // Every second: closes sessions whose line does not end within line_timeout_s and idle
+    // read-only TCP sessions (api.tcp_idle_timeout_s).
+    void sweep();
+    // session.authenticate with a wrong token, or from a locked-out address: the reply
+    // comes after auth_failure_delay, the session waiting meanwhile.
+    RpcError refuse_token(Session& s, bool locked);
     void remove(SessionId id) { sessions.erase(id); }
     void handle_line(Session& s, std::string_view line);
     void reply(Session& s, const json::value& id, proto::Result<json::object> result) {
@@ -168,9 +192,11 @@ struct ApiServer::Impl {
 
 void Session::send(std::string line) {
     if (closing_) return;
-    if (outbox_.size() >= server_.cfg.api.max_queued_messages) {
-        spdlog::warn("api: session {} dropped: {} messages queued (a client that does not read)",
-                     id_, outbox_.size());
+    if (outbox_.size() >= server_.cfg.api.max_queued_messages ||
+        queued_bytes_ + line.size() > server_.cfg.api.max_queued_bytes) {
+        spdlog::warn(
+            "api: session {} dropped: {} messages, {} bytes queued (a client that does not read)",
+            id_, outbox_.size(), queued_bytes_);
         closing_ = true;
         close();
         return;
@@ -182,6 +208,7 @@ void Session::send(std::string line) {
         if (closing_ || written == line.size()) return;
         line.erase(0, written);
     }
+    queued_bytes_ += line.size();
     outbox_.push_back(std::move(line));
     if (!writing_) write_next();
 }
@@ -243,12 +270,21 @@ class SocketSession final : public Session {
     // Handles the complete lines buffered, then reads on; stops at a request whose reply is
     // outstanding (resume() continues).
     void handle_buffered() {
+        bool got_line = false;
         while (!paused_) {
             const auto line = framer_.next_view();
             if (!line) break;
+            got_line = true;
+            last_request_ = Clock::now();
             server_.handle_line(*this, *line);
             if (closing_) return;
         }
+        // The line timeout runs from when the unfinished line began (as far as we can
+        // tell: the first read that left it unfinished).
+        if (framer_.pending_bytes() == 0)
+            partial_since_.reset();
+        else if (got_line || !partial_since_)
+            partial_since_ = Clock::now();
         if (paused_) return;
         if (framer_.oversized()) {
             spdlog::warn("api: session {}: message longer than {} bytes; connection closed", id(),
@@ -290,6 +326,7 @@ class SocketSession final : public Session {
                                   self->close();
                                   return;
                               }
+                              self->queued_bytes_ -= self->outbox_.front().size();
                               self->outbox_.pop_front();
                               self->write_next();
                           });
@@ -304,8 +341,9 @@ void ApiServer::Impl::accept_unix() {
     unix_acceptor->async_accept([this](boost::system::error_code ec, local_stream::socket socket) {
         if (stopped) return;
         if (!ec) {
-            if (sessions.size() >= cfg.api.max_clients) {
-                spdlog::warn("api: refusing a client: {} sessions already", sessions.size());
+            if (count_sessions(false) >= cfg.api.max_clients) {
+                spdlog::warn("api: refusing a client: {} Unix-socket sessions already",
+                             count_sessions(false));
                 boost::system::error_code ignored;
                 const std::string line =
                     proto::error_line(nullptr, proto::kBusy, "too many clients");
@@ -325,17 +363,100 @@ void ApiServer::Impl::accept_tcp() {
     tcp_acceptor->async_accept([this](boost::system::error_code ec, asio::ip::tcp::socket socket) {
         if (stopped) return;
         if (!ec) {
-            if (sessions.size() >= cfg.api.max_clients) {
-                spdlog::warn("api: refusing a TCP client: {} sessions already", sessions.size());
+            boost::system::error_code addr_ec;
+            const auto remote = socket.remote_endpoint(addr_ec);
+            const std::string peer = addr_ec ? std::string("?") : remote.address().to_string();
+            std::string refusal;
+            if (count_sessions(true) >= cfg.api.max_tcp_clients)
+                refusal = fmt::format("too many TCP clients ({})", cfg.api.max_tcp_clients);
+            else if (count_sessions(true, &peer) >= cfg.api.max_tcp_clients_per_address)
+                refusal = fmt::format("too many TCP clients from {} ({})", peer,
+                                      cfg.api.max_tcp_clients_per_address);
+            if (!refusal.empty()) {
+                spdlog::warn("api: refusing a TCP client from {}: {}", peer, refusal);
+                boost::system::error_code ignored;
+                socket.non_blocking(true, ignored);
+                const std::string line = proto::error_line(nullptr, proto::kBusy, refusal);
+                socket.write_some(asio::buffer(line), ignored);
             } else {
                 auto s = std::make_shared<SocketSession<asio::ip::tcp::socket>>(
                     *this, next_id++, true, std::move(socket));
+                s->peer_ = peer;
                 sessions[s->id()] = s;
                 s->start();
             }
         }
         accept_tcp();
     });
+}
+
+void ApiServer::Impl::sweep() {
+    if (stopped) return;
+    const auto now = Session::Clock::now();
+    const auto line_limit = std::chrono::duration<double>(cfg.api.line_timeout_s);
+    const auto idle_limit = std::chrono::duration<double>(cfg.api.tcp_idle_timeout_s);
+    std::vector<std::pair<std::shared_ptr<Session>, std::string>> to_close;
+    for (const auto& [id, s] : sessions) {
+        if (s->closing_ || s->paused_) continue;
+        if (s->partial_since_ && now - *s->partial_since_ > line_limit) {
+            to_close.emplace_back(s, fmt::format("a line begun was not ended within {} s",
+                                                 cfg.api.line_timeout_s));
+        } else if (s->tcp() && !s->authenticated_ && !s->all_events_ && s->events_.empty() &&
+                   now - s->last_request_ > idle_limit) {
+            to_close.emplace_back(
+                s, fmt::format("no request for {} s on a read-only TCP session",
+                               cfg.api.tcp_idle_timeout_s));
+        }
+    }
+    for (auto& [session, why] : to_close) {
+        spdlog::info("api: session {}{}: {}; closing", session->id(),
+                     session->peer_.empty() ? "" : " from " + session->peer_, why);
+        session->send_and_close(proto::error_line(nullptr, proto::kInvalidRequest, why + "; closing"));
+    }
+    // Forget addresses whose failures and lockout are over.
+    for (auto it = auth_failures.begin(); it != auth_failures.end();) {
+        auto& f = it->second;
+        while (!f.recent.empty() && now - f.recent.front() > auth_window) f.recent.pop_front();
+        if (f.recent.empty() && now >= f.locked_until) {
+            if (f.refused_while_locked > 0)
+                spdlog::warn("api: lockout of {} over ({} attempts refused meanwhile)", it->first,
+                             f.refused_while_locked);
+            it = auth_failures.erase(it);
+        } else {
+            ++it;
+        }
+    }
+    sweep_timer->expires_after(std::chrono::seconds(1));
+    sweep_timer->async_wait([this](boost::system::error_code ec) {
+        if (!ec) sweep();
+    });
+}
+
+RpcError ApiServer::Impl::refuse_token(Session& s, bool locked) {
+    auto& f = auth_failures[s.peer_];
+    const auto now = Session::Clock::now();
+    if (locked) {
+        ++f.refused_while_locked;
+        return RpcError{proto::kNotPermitted,
+                        fmt::format("too many wrong operator tokens from {}: locked out for {} s",
+                                    s.peer_,
+                                    std::chrono::duration_cast<std::chrono::seconds>(
+                                        f.locked_until - now)
+                                            .count() +
+                                        1),
+                        {}};
+    }
+    while (!f.recent.empty() && now - f.recent.front() > auth_window) f.recent.pop_front();
+    f.recent.push_back(now);
+    if (f.recent.size() == 1) {
+        spdlog::warn("api: session {} from {}: wrong operator token", s.id(), s.peer_);
+    } else if (f.recent.size() >= auth_failures_to_lock) {
+        f.locked_until = now + auth_lockout;
+        spdlog::warn("api: {} wrong operator tokens from {} within {} s: locked out for {} s",
+                     f.recent.size(), s.peer_, auth_window.count(), auth_lockout.count());
+        f.recent.clear();
+    }
+    return RpcError{proto::kNotPermitted, "wrong operator token", {}};
 }
 
 void ApiServer::Impl::handle_line(Session& s, std::string_view line) {
@@ -407,9 +528,20 @@ proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::R
                             "session.authenticate is for TCP sessions: a Unix-socket session "
                             "already has the operator role",
                             {}};
-        if (token.empty() || !same_secret(t.value(), token)) {
-            spdlog::warn("api: session {}: wrong operator token", s.id());
-            return RpcError{proto::kNotPermitted, "wrong operator token", {}};
+        const auto lock = auth_failures.find(s.peer_);
+        const bool locked =
+            lock != auth_failures.end() && Session::Clock::now() < lock->second.locked_until;
+        if (locked || token.empty() || !same_secret(t.value(), token)) {
+            // Answered late, the session waiting meanwhile: one guess per second per
+            // connection, and a burst from one address locks it out.
+            RpcError refusal = refuse_token(s, locked);
+            reply_later(s, r.id, notification, async, [&](auto done) {
+                auto timer = std::make_shared<asio::steady_timer>(io, auth_failure_delay);
+                timer->async_wait([timer, done, refusal](boost::system::error_code) {
+                    done(refusal);
+                });
+            });
+            return json::object{};
         }
         s.authenticated_ = true;
         o["role"] = "operator";
@@ -532,7 +664,9 @@ proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::R
         if (!z) return z.error();
         auto q = proto::get_optional_number(p, "q_um");
         if (!q) return q.error();
-        return in.efficiency(z.value(), q.value());
+        reply_later(s, r.id, notification, async,
+                    [&](auto done) { in.efficiency(z.value(), q.value(), done); });
+        return json::object{};
     }
     if (m == "events.subscribe") {
         LIDAR_CHECK(proto::check_params(p, m, {"events"}));
@@ -590,13 +724,51 @@ void ApiServer::attach(Instrument& instrument) noexcept {
     impl_->instrument = &instrument;
 }
 
+std::string read_operator_token(const std::string& path) {
+    std::string text;
+    try {
+        text = config::read_regular_file(path, 4096);
+    } catch (const config::FileError& e) {
+        throw std::runtime_error(std::string("api: operator token file ") + e.what());
+    }
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0)
+        throw std::runtime_error("api: operator token file " + path + ": cannot stat it");
+    // A secret that every local user can read (0644, 0666) protects nothing.
+    if ((st.st_mode & (S_IROTH | S_IWOTH)) != 0)
+        throw std::runtime_error(fmt::format(
+            "api: operator token file {} has mode {:04o}: others may read or write it; "
+            "chmod 0600 (or 0640 for the service's group)",
+            path, st.st_mode & 07777U));
+    std::string token = text.substr(0, text.find('\n'));
+    while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
+    if (token.size() < 16)
+        throw std::runtime_error("api: the operator token in " + path +
+                                 " is shorter than 16 characters");
+    return token;
+}
+
+void ApiServer::check_socket_free(const std::string& path) {
+    struct stat st {};
+    if (::lstat(path.c_str(), &st) != 0 || !S_ISSOCK(st.st_mode)) return;
+    asio::io_context io;
+    local_stream::socket probe(io);
+    boost::system::error_code ec;
+    probe.connect(local_stream::endpoint(path), ec);
+    if (!ec)
+        throw std::runtime_error("api: another lidar-focusd answers on " + path +
+                                 ": stop it first, or give this one another socket");
+}
+
 void ApiServer::start() {
     const auto& api = impl_->cfg.api;
     impl_->socket_path = api.unix_socket;
     const std::filesystem::path path(api.unix_socket);
     std::error_code ec;
     if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path(), ec);
-    // A socket file left by a crashed run is removed; anything else at that path is not.
+    // A socket file left by a crashed run is removed; one that another instance still
+    // serves is not (that would orphan it), and nor is anything else at that path.
+    check_socket_free(api.unix_socket);
     if (std::filesystem::is_socket(path, ec)) std::filesystem::remove(path, ec);
     try {
         impl_->unix_acceptor = std::make_unique<local_stream::acceptor>(
@@ -615,9 +787,11 @@ void ApiServer::start() {
                                      api.socket_group);
     }
     impl_->accept_unix();
+    impl_->sweep_timer = std::make_unique<asio::steady_timer>(impl_->io);
+    impl_->sweep();
     spdlog::info("api: listening on {}", api.unix_socket);
     if (api.tcp_enabled) {
-        if (!api.operator_token_file.empty()) impl_->token = read_token(api.operator_token_file);
+        if (!api.operator_token_file.empty()) impl_->token = read_operator_token(api.operator_token_file);
         try {
             const auto address = asio::ip::make_address(api.tcp_address);
             impl_->tcp_acceptor = std::make_unique<asio::ip::tcp::acceptor>(
@@ -646,6 +820,7 @@ void ApiServer::stop() noexcept {
         std::filesystem::remove(impl_->socket_path, fec);
     }
     if (impl_->tcp_acceptor) impl_->tcp_acceptor->close(ec);
+    if (impl_->sweep_timer) impl_->sweep_timer->cancel();
     auto sessions = impl_->sessions;
     for (auto& [id, s] : sessions) s->close();
     impl_->sessions.clear();

@@ -21,6 +21,11 @@
 
 namespace lidar::daemon {
 
+// Reads and checks the operator token file: a regular file that others cannot read
+// (mode & 0006 == 0), whose first line holds at least 16 characters. Throws
+// std::runtime_error naming the file and what is wrong. Used by start() and --check-config.
+std::string read_operator_token(const std::string& path);
+
 class ApiServer {
   public:
     ApiServer(boost::asio::io_context& io, const config::Config& config);
@@ -28,8 +33,12 @@ class ApiServer {
     ApiServer(const ApiServer&) = delete;
     ApiServer& operator=(const ApiServer&) = delete;
 
+    // Throws std::runtime_error (one line) when the socket or the TCP port cannot be served.
     void start();
     void stop() noexcept;
+    // Throws std::runtime_error when a process accepts connections on the Unix socket at
+    // path (a live instance); a stale socket file or none at all is fine.
+    static void check_socket_free(const std::string& path);
     // Delivers a notification to `origin` and to every session subscribed to `method`.
     void broadcast(std::string_view method, const boost::json::object& params, SessionId origin);
     [[nodiscard]] std::size_t sessions() const noexcept;

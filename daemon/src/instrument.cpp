@@ -76,6 +76,17 @@ json::object error_json(const drivers::Error& e) {
     return proto::error_object(e.code, e.describe());
 }
 
+// Memory a recorded profile holds while its file waits for the disk.
+std::size_t profile_bytes(const drivers::AcquiredProfile& p) {
+    return sizeof p + (p.photon_counts.size() + p.analog_mv.size()) * sizeof(double) +
+           p.source.size();
+}
+
+// Operations whose data mean nothing without a trusted stage position.
+bool operation_needs_position(std::string_view kind) {
+    return kind == "calibrate" || kind == "monitor" || kind == "set_target";
+}
+
 }  // namespace
 
 const CalibrationRecord* last_good(const std::vector<CalibrationRecord>& history) {
@@ -159,6 +170,7 @@ Instrument::Instrument(const config::Config& config, asio::io_context& io, Emit 
       io_(io),
       emit_(std::move(emit)),
       store_(store),
+      disk_(io),
       dev_(std::make_unique<Devices>()),
       monitor_(config.monitor.options) {
     const drivers::Post post = [&io](drivers::Handler h) { asio::post(io, std::move(h)); };
@@ -256,40 +268,56 @@ Instrument::Instrument(const config::Config& config, asio::io_context& io, Emit 
         set_state_from_conditions("laser trigger event");
     });
     dev_->stage->set_listener([this](const drivers::AxisSnapshot& s) {
+        const std::string where = fmt::format("stage axis {}", drivers::to_string(s.axis));
         if (s.state == drivers::DeviceState::error && s.fault &&
-            s.fault->code != drivers::errc::disconnected)
-            latch_fault(*s.fault, fmt::format("stage axis {}", drivers::to_string(s.axis)));
+            s.fault->code != drivers::errc::disconnected) {
+            latch_fault(*s.fault, where);
+        } else if (!s.trusted && op_ && operation_needs_position(op_->kind)) {
+            // A power loss or a reset of the controller while a calibration scans: every
+            // profile from here on would be at an unknown position. The laser must not go
+            // on firing for it.
+            latch_fault(drivers::make_error(drivers::errc::position_untrusted,
+                                            "position lost during the " + op_->kind + " (" +
+                                                s.untrusted_reason + ")"),
+                        where);
+        }
     });
 }
 
 Instrument::~Instrument() {
     shutdown();
     workers_.join();
-    disk_.join();
 }
 
-void Instrument::write_on_disk_thread(std::string what, std::function<void()> write,
-                                      std::function<void()> then) {
-    ++pending_writes_;
-    asio::post(disk_, [this, what = std::move(what), write = std::move(write),
-                       then = std::move(then)]() mutable {
-        if (const double delay = sim_disk_delay_s_.load(); delay > 0.0)
-            std::this_thread::sleep_for(std::chrono::duration<double>(delay));
-        try {
-            write();
-        } catch (const std::exception& e) {
-            spdlog::error("{} failed: {}", what, e.what());
-        }
-        asio::post(io_, [this, then = std::move(then)] {
-            --pending_writes_;
-            if (then) then();
-        });
-    });
+void Instrument::write_on_disk(std::string what, std::string key, std::size_t bytes,
+                               std::function<void()> write,
+                               std::function<void(DiskWriter::Outcome)> then) {
+    DiskWriter::Job job;
+    job.what = std::move(what);
+    job.key = std::move(key);
+    job.bytes = bytes;
+    job.write = std::move(write);
+    job.then = std::move(then);
+    disk_.submit(std::move(job));
 }
 
-void Instrument::start(std::function<void()> done) {
-    auto loaded = store_.load();
+void Instrument::start(StateStore::Loaded loaded, std::function<void()> done) {
     for (const auto& p : loaded.problems) spdlog::error("state: {}", p);
+    if (loaded.stale_temporaries > 0)
+        spdlog::info("state: removed {} temporary file(s) of interrupted writes",
+                     loaded.stale_temporaries);
+    disk_.set_listener([this](DiskWriter::EventKind kind, const std::string& what,
+                              const std::string& error) {
+        json::object p;
+        p["what"] = what;
+        if (kind == DiskWriter::EventKind::failed) {
+            p["error"] = error;
+            p["unsaved_writes"] = disk_.waiting_for_retry();
+            emit("storage.error", std::move(p));
+        } else {
+            emit("storage.written", std::move(p));
+        }
+    });
     history_ = std::move(loaded.history);
     for (const auto& ref : loaded.stage)
         spdlog::info(
@@ -326,8 +354,10 @@ void Instrument::shutdown() noexcept {
     if (monitor_timer_) monitor_timer_->cancel();
     dev_->trigger->disarm();
     dev_->stage->halt_all();
-    // Writes already queued land first (in order), then the final stage reference.
-    disk_.join();
+    // Writes already queued land first (in order), those waiting for a retry get one
+    // more try, then the final stage reference.
+    for (const auto& lost : disk_.join())
+        spdlog::critical("{}: not on disk at exit ({})", lost, disk_.last_error());
     try {
         std::vector<StageReference> refs;
         for (Axis a : dev_->stage->axes()) {
@@ -487,7 +517,7 @@ void Instrument::clear_fault(std::function<void(proto::Result<json::object>)> re
 json::object Instrument::status(json::storage_ptr sp) const {
     // Every object is made in `sp` and sized for its members: no rehash, and no copy when
     // it is moved into its parent.
-    json::object s(15, sp);
+    json::object s(17, sp);
     s["state"] = to_string(state_);
     if (fault_)
         s["fault"] = proto::error_object(fault_->code, fault_->describe(), sp);
@@ -560,7 +590,12 @@ json::object Instrument::status(json::storage_ptr sp) const {
         truth["tilt_y_rad"] = cfg_.truth.tilt_y_rad;
         s["sim_truth"] = std::move(truth);
     }
-    s["pending_writes"] = pending_writes_;
+    s["pending_writes"] = disk_.pending();
+    s["unsaved_writes"] = disk_.waiting_for_retry();
+    if (const std::string e = disk_.last_error(); !e.empty())
+        s["storage_error"] = json::string(e, sp);
+    else
+        s["storage_error"] = nullptr;
     s["uptime_s"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     return s;
@@ -640,6 +675,32 @@ std::optional<RpcError> Instrument::refuse_new_operation() const {
     return std::nullopt;
 }
 
+std::optional<RpcError> Instrument::check_target(Axis axis, std::string_view parameter,
+                                                 double target_um) const {
+    const auto& m = dev_->stage->settings(axis);
+    if (std::isfinite(target_um) && target_um >= m.min_um && target_um <= m.max_um)
+        return std::nullopt;
+    return rpc(proto::kInvalidParams,
+               fmt::format("parameter '{}': axis {} target {} um outside the soft limits [{}, {}] um",
+                           parameter, drivers::to_string(axis), target_um,
+                           m.min_um, m.max_um));
+}
+
+std::optional<RpcError> Instrument::check_scan(const std::vector<double>& positions_um) const {
+    const auto& m = dev_->stage->settings(Axis::z);
+    const double side = m.approach == drivers::ApproachSide::positive ? 1.0 : -1.0;
+    for (std::size_t i = 0; i < positions_um.size(); ++i) {
+        const std::string name = fmt::format("positions_um[{}]", i);
+        if (auto bad = check_target(Axis::z, name, positions_um[i])) return bad;
+        // The final approach comes from the configured side; its pre-position (when the
+        // scan arrives from the other side) must be inside the limits too.
+        if (auto bad = check_target(Axis::z, name + " backlash approach",
+                                    positions_um[i] - side * m.backlash_um))
+            return bad;
+    }
+    return std::nullopt;
+}
+
 proto::Result<json::object> Instrument::stage_move(const std::string& axis_name, double value_um,
                                                    bool relative, SessionId origin) {
     const auto axis = parse_axis(axis_name);
@@ -652,9 +713,17 @@ proto::Result<json::object> Instrument::stage_move(const std::string& axis_name,
     if (op_)
         return rpc(proto::kBusy,
                    "a " + op_->kind + " runs (operation " + std::to_string(op_->id) + ")");
-    if (const auto snap = dev_->stage->snapshot(*axis); snap.moving || snap.homing)
+    const auto snap = dev_->stage->snapshot(*axis);
+    if (snap.moving || snap.homing)
         return rpc(proto::kBusy,
                    "axis " + axis_name + " is moving: stage.halt, or wait for its stage.move_done");
+    // A target the stage would refuse is refused here, before it is an operation.
+    if (relative && !snap.position_um)
+        return rpc(proto::kDeviceError,
+                   "axis " + axis_name + ": position unknown, a relative move has no origin");
+    const double target_um = relative ? *snap.position_um + value_um : value_um;
+    if (auto bad = check_target(*axis, relative ? "distance_um" : "position_um", target_um))
+        return *bad;
     const std::uint64_t id = next_operation_++;
     auto done = [this, id, origin, axis_name](const drivers::MoveDone& d) {
         json::object p;
@@ -698,11 +767,10 @@ proto::Result<json::object> Instrument::stage_home(const std::string& axis_name,
         p["null_move"] = false;
         emit("stage.move_done", std::move(p), origin);
         if (d.result.ok() && d.position_um) {
-            write_on_disk_thread(
-                "saving the stage reference",
-                [this, ref = StageReference{axis_name, *d.position_um, true, now_iso()}] {
-                    store_.save_stage({ref});
-                });
+            write_on_disk("saving the stage reference", "stage.json", 0,
+                          [this, ref = StageReference{axis_name, *d.position_um, true, now_iso()}] {
+                              store_.save_stage({ref});
+                          });
         }
     });
     json::object r;
@@ -745,9 +813,16 @@ void Instrument::stage_sync(const std::string& axis_name, std::optional<double> 
                                     "): the position frame cannot change under it"));
         return;
     }
+    if (position_um) {
+        if (auto bad = check_target(*axis, "position_um", *position_um)) {
+            reply(*bad);
+            return;
+        }
+    }
     dev_->stage->sync(*axis, position_um, [this, axis, axis_name, reply](drivers::Status st) {
         if (!st) {
-            reply(device_rpc(st.error()));
+            reply(st.error().code == drivers::errc::busy ? rpc(proto::kBusy, st.error().describe())
+                                                         : device_rpc(st.error()));
             return;
         }
         const auto snap = dev_->stage->snapshot(*axis);
@@ -773,6 +848,8 @@ json::object laser_json(const drivers::TriggerStatus& t) {
 RpcError trigger_rpc(const drivers::Error& e) {
     if (e.code == drivers::errc::inhibited || e.code == drivers::errc::not_armed)
         return RpcError{proto::kSafetyInterlock, e.describe(), {}};
+    if (e.code == drivers::errc::invalid_argument)
+        return RpcError{proto::kInvalidParams, "parameter 'rate_hz': " + e.describe(), {}};
     return proto::device_error(e.code, e.describe());
 }
 }  // namespace
@@ -853,24 +930,27 @@ void Instrument::run_acquisition(
                 meta.adc_bits = a->adc_bits;
             }
             meta.stage_position_um = dev_->stage->snapshot(Axis::z).position_um.value_or(0.0);
-            // The operation completes once its file is written (or has failed: "file" null).
+            // The operation completes once its file is on disk, or with the reason it is not
+            // ("file" null, "file_error"): the profile is then kept and written later.
             auto written = std::make_shared<std::string>();
             // Copied before p is moved below (the order of the arguments' evaluation is
             // unspecified).
-            drivers::AcquiredProfile profile = p.value();
-            write_on_disk_thread(
-                "recording the profile",
-                [this, written, profile = std::move(profile), meta] {
-                    std::filesystem::create_directories(store_.dir() / "profiles");
-                    *written = write_licel_file(store_.dir() / "profiles", profile, meta).string();
-                },
-                [this, written, done, p = std::move(p)]() mutable {
-                    last_profile_file_ = *written;
-                    done(std::move(p));
-                });
+            auto profile = std::make_shared<const drivers::AcquiredProfile>(p.value());
+            auto write = [this, written, profile, meta] {
+                std::filesystem::create_directories(store_.dir() / "profiles");
+                *written = write_licel_file(store_.dir() / "profiles", *profile, meta).string();
+            };
+            write_on_disk("recording the profile of " + iso_time(profile->start), "",
+                          profile_bytes(*profile), std::move(write),
+                          [this, written, done, p = std::move(p)](DiskWriter::Outcome failed) mutable {
+                              last_profile_file_ = failed ? "" : *written;
+                              last_profile_error_ = failed.value_or("");
+                              done(std::move(p));
+                          });
             return;
         }
         last_profile_file_.clear();
+        last_profile_error_.clear();
         done(std::move(p));
     });
 }
@@ -882,6 +962,9 @@ proto::Result<json::object> Instrument::acquire(std::optional<std::uint32_t> sho
     if (!t.armed) return rpc(proto::kSafetyInterlock, "laser not armed: laser.arm first");
     if (t.inhibited) return rpc(proto::kSafetyInterlock, "laser inhibit asserted");
     const std::uint32_t n = shots.value_or(cfg_.acquisition.shots);
+    if (record.value_or(true) && cfg_.acquisition.record) {
+        if (auto refused = refuse_recording()) return *refused;
+    }
     const std::uint64_t id = begin_operation("acquire", origin);
     progress(0.0, "acquiring", n / cfg_.acquisition.rate_hz);
     run_acquisition(
@@ -909,6 +992,8 @@ proto::Result<json::object> Instrument::acquire(std::optional<std::uint32_t> sho
                 std::accumulate(prof.photon_counts.begin(), prof.photon_counts.end(), 0.0);
             r["file"] =
                 last_profile_file_.empty() ? json::value(nullptr) : json::value(last_profile_file_);
+            r["file_error"] = last_profile_error_.empty() ? json::value(nullptr)
+                                                          : json::value(last_profile_error_);
             r["start"] = iso_time(prof.start);
             r["end"] = iso_time(prof.end);
             finish_operation(std::move(r));
@@ -930,15 +1015,22 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
     if (!z.trusted)
         return rpc(proto::kDeviceError, "stage axis z position untrusted (" + z.untrusted_reason +
                                             "): stage.home or stage.sync first");
-    const std::uint64_t id = begin_operation("calibrate", origin);
-    op_->target = request.target.value_or(cfg_.calibration.target);
-    op_->target_q_um = request.target_q_um ? request.target_q_um
-                                           : std::optional<double>(cfg_.calibration.target_q_um);
+    if (cfg_.acquisition.record) {
+        if (auto refused = refuse_recording()) return *refused;
+    }
     const auto positions = request.positions_um
                                ? request.positions_um
                                : (cfg_.calibration.positions_um.empty()
                                       ? std::nullopt
                                       : std::optional(cfg_.calibration.positions_um));
+    // The whole scan is checked before the first move or pulse.
+    if (positions) {
+        if (auto bad = check_scan(*positions)) return *bad;
+    }
+    const std::uint64_t id = begin_operation("calibrate", origin);
+    op_->target = request.target.value_or(cfg_.calibration.target);
+    op_->target_q_um = request.target_q_um ? request.target_q_um
+                                           : std::optional<double>(cfg_.calibration.target_q_um);
     if (positions) {
         op_->positions_um = *positions;
         op_->shots.assign(positions->size(),
@@ -984,6 +1076,11 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
                     finish_operation(rpc(proto::kInternalError, "scan plan failed: " + error));
                     return;
                 }
+                if (auto bad = check_scan(result->positions_um)) {
+                    finish_operation(rpc(proto::kInternalError,
+                                         "scan plan outside the stage's range: " + bad->message));
+                    return;
+                }
                 op_->positions_um = result->positions_um;
                 op_->shots = result->shots;
                 spdlog::info("calibration plan: {} positions, expected sigma {:.2f} um",
@@ -1027,7 +1124,13 @@ void Instrument::calibration_step() {
                 return;
             }
             if (!d.result.ok()) {
-                finish_operation(device_rpc(d.result.error()));
+                // The plan was checked against the limits before it started: a move that
+                // fails now (position lost, stall, limit switch, not in position) is the
+                // stage's fault, and the laser stops with it.
+                if (d.result.error().code == drivers::errc::cancelled)
+                    finish_operation(rpc(proto::kCancelled, op_->kind + " cancelled"));
+                else
+                    latch_fault(d.result.error(), "stage axis z");
                 return;
             }
             auto timer = std::make_shared<asio::steady_timer>(
@@ -1154,10 +1257,8 @@ void Instrument::calibration_fit() {
             rec.duration_s = r.at("duration_s").to_number<double>();
             rec.stage_position_um = dev_->stage->snapshot(Axis::z).position_um.value_or(
                 std::numeric_limits<double>::quiet_NaN());
-            write_on_disk_thread("saving the calibration",
-                                 [this, rec] { store_.append_calibration(rec); });
             history_.push_back(rec);
-            finish_operation(std::move(r));
+            save_calibration_then_finish(rec, std::move(r));
             return;
         }
         calibration_target(fit->s0_um, fit->sigma_um, f);
@@ -1195,6 +1296,40 @@ void Instrument::move_target_for(double s0_um, model::TargetMode mode, std::opti
     });
 }
 
+// "Done" means durable: the operation ends once the record is on disk (file and directory
+// fsync'ed), with "persisted": true; or, when the write failed (a full disk), with
+// "persisted": false and the error, the record kept and written as soon as the disk takes
+// it (storage.written then says so).
+void Instrument::save_calibration_then_finish(const CalibrationRecord& rec, json::object result) {
+    const std::uint64_t id = op_->id;
+    // Retried as it is: the record goes into the store's history once, then every attempt
+    // writes whatever that history holds unsaved.
+    auto added = std::make_shared<bool>(false);
+    write_on_disk(
+        "saving the calibration of " + rec.time_iso, "calibrations.json", 4096,
+        [this, rec, added] {
+            if (!*added) {
+                store_.add_calibration(rec);
+                *added = true;
+            }
+            store_.flush();
+        },
+        [this, id, result = std::move(result)](DiskWriter::Outcome failed) mutable {
+            result["persisted"] = !failed;
+            result["persist_error"] = failed ? json::value(*failed) : json::value(nullptr);
+            if (!op_ || op_->id != id) return;
+            finish_operation(std::move(result));
+        });
+}
+
+std::optional<RpcError> Instrument::refuse_recording() const {
+    if (disk_.can_accept(std::size_t{1} << 20U)) return std::nullopt;
+    return rpc(proto::kDeviceError,
+               fmt::format("storage: {} write(s) wait for the disk ({}): a recorded acquisition "
+                           "would not fit in memory; free space, or acquire with record false",
+                           disk_.waiting_for_retry() + disk_.pending(), disk_.last_error()));
+}
+
 void Instrument::calibration_target(double s0_um, double sigma_um, const json::object& fit) {
     progress(1.0 - 0.5 / static_cast<double>(op_->positions_um.size() + 1), "moving to the target",
              0.0);
@@ -1225,8 +1360,6 @@ void Instrument::calibration_target(double s0_um, double sigma_um, const json::o
             rec.stage_position_um = moved->at("position_um").is_null()
                                         ? rec.target_position_um
                                         : moved->at("position_um").to_number<double>();
-            write_on_disk_thread("saving the calibration",
-                                 [this, rec] { store_.append_calibration(rec); });
             history_.push_back(rec);
             // The monitor follows the new calibration; its first cycle is this fit.
             model::MonitorOptions o = cfg_.monitor.options;
@@ -1235,7 +1368,7 @@ void Instrument::calibration_target(double s0_um, double sigma_um, const json::o
             json::object r = to_json(rec);
             r["reason"] = fit.at("reason");
             r["lateral_score_z"] = fit.at("lateral_score_z");
-            finish_operation(std::move(r));
+            save_calibration_then_finish(rec, std::move(r));
         });
 }
 
@@ -1313,36 +1446,57 @@ json::object Instrument::monitor() const {
     return r;
 }
 
-proto::Result<json::object> Instrument::efficiency(const std::vector<double>& z_m,
-                                                   std::optional<double> q_um) const {
-    if (z_m.empty() || z_m.size() > 100000)
-        return rpc(proto::kInvalidParams, "parameter 'z_m' must hold 1 to 100000 altitudes");
-    try {
-        // Default: where the fiber is now, from the stage position and the last accepted
-        // calibration's s0 (q = sign (s - s0)); 0 (infinity focus) without either.
-        double q = 0.0;
-        if (q_um) {
-            q = *q_um;
-        } else if (const CalibrationRecord* good = last_good(history_)) {
-            if (const auto s = dev_->stage->snapshot(Axis::z).position_um)
-                q = cfg_.calibration.plan.sign * (*s - good->s0_um);
-        }
-        const model::Scene scene = cfg_.scene.optics().with_q(q * 1e-6);
-        model::ExactModel exact(scene);
-        json::array eta;
-        for (double z : z_m) {
-            if (!(z > 0.0))
-                return rpc(proto::kInvalidParams, "parameter 'z_m': altitudes must be > 0 m");
-            eta.push_back(exact.at(z).eta);
-        }
-        json::object r;
-        r["z_m"] = json::value_from(z_m);
-        r["eta"] = std::move(eta);
-        r["q_um"] = q;
-        return r;
-    } catch (const std::exception& e) {
-        return rpc(proto::kInvalidParams, e.what());
+void Instrument::efficiency(std::vector<double> z_m, std::optional<double> q_um,
+                            std::function<void(proto::Result<json::object>)> reply) const {
+    // Bounded: a digitizer's record is at most 16384 bins, and the reply of that many
+    // altitudes is about 0.4 MB. Computed on the worker pool, not on the loop.
+    if (z_m.empty() || z_m.size() > max_efficiency_altitudes) {
+        reply(rpc(proto::kInvalidParams,
+                  fmt::format("parameter 'z_m' must hold 1 to {} altitudes, got {}",
+                              max_efficiency_altitudes, z_m.size())));
+        return;
     }
+    for (std::size_t i = 0; i < z_m.size(); ++i) {
+        if (!(z_m[i] > 0.0) || !std::isfinite(z_m[i])) {
+            reply(rpc(proto::kInvalidParams,
+                      fmt::format("parameter 'z_m[{}]': altitudes must be finite and > 0 m", i)));
+            return;
+        }
+    }
+    if (q_um && !std::isfinite(*q_um)) {
+        reply(rpc(proto::kInvalidParams, "parameter 'q_um' must be finite"));
+        return;
+    }
+    // Default: where the fiber is now, from the stage position and the last accepted
+    // calibration's s0 (q = sign (s - s0)); 0 (infinity focus) without either.
+    double q = 0.0;
+    if (q_um) {
+        q = *q_um;
+    } else if (const CalibrationRecord* good = last_good(history_)) {
+        if (const auto s = dev_->stage->snapshot(Axis::z).position_um)
+            q = cfg_.calibration.plan.sign * (*s - good->s0_um);
+    }
+    auto optics = cfg_.scene.optics();
+    asio::post(workers_, [this, optics, q, z_m = std::move(z_m),
+                                                         reply = std::move(reply)]() mutable {
+        proto::Result<json::object> out = rpc(proto::kInternalError, "not computed");
+        try {
+            model::ExactModel exact(optics.with_q(q * 1e-6));
+            json::array eta;
+            eta.reserve(z_m.size());
+            for (double z : z_m) eta.push_back(exact.at(z).eta);
+            json::object r;
+            r["z_m"] = json::value_from(z_m);
+            r["eta"] = std::move(eta);
+            r["q_um"] = q;
+            out = std::move(r);
+        } catch (const std::exception& e) {
+            out = rpc(proto::kInvalidParams, e.what());
+        }
+        asio::post(io_, [reply = std::move(reply), out = std::move(out)]() mutable {
+            reply(std::move(out));
+        });
+    });
 }
 
 void Instrument::schedule_monitor_cycle() {
@@ -1504,7 +1658,15 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
         const auto* v = params.if_contains("s");
         if (!v || !v->is_number() || v->to_number<double>() < 0.0 || v->to_number<double>() > 60.0)
             return rpc(proto::kInvalidParams, "parameter 's' (0 to 60 seconds) is required");
-        sim_disk_delay_s_ = v->to_number<double>();
+        disk_.inject(v->to_number<double>(), disk_.injected_full());
+        return json::object{};
+    }
+    if (a == "set_disk_full") {
+        // A full disk: every write fails with ENOSPC until this is set false again.
+        const auto* v = params.if_contains("value");
+        if (!v || !v->is_bool())
+            return rpc(proto::kInvalidParams, "parameter 'value' (a boolean) is required");
+        disk_.inject(disk_.injected_delay_s(), v->as_bool());
         return json::object{};
     }
     if (a == "stall_loop") {
@@ -1519,7 +1681,8 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
     }
     return rpc(proto::kInvalidParams,
                "unknown sim action '" + a +
-                   "' (status, set_inhibit, stage_fault, set_disk_delay, stall_loop)");
+                   "' (status, set_inhibit, stage_fault, set_disk_delay, set_disk_full, "
+                   "stall_loop)");
 }
 
 }  // namespace lidar::daemon

@@ -34,6 +34,7 @@
 #include <optional>
 #include <string>
 
+#include "disk_writer.hpp"
 #include "persistence.hpp"
 
 namespace lidar::drivers::sim {
@@ -67,9 +68,10 @@ class Instrument {
     Instrument(const Instrument&) = delete;
     Instrument& operator=(const Instrument&) = delete;
 
-    // Opens every device; done() once all answered (errors are latched as a fault, the
-    // daemon still serves its API).
-    void start(std::function<void()> done);
+    // Takes the state loaded from the store (main loads it, so that a state file that
+    // cannot be read stops the start with one line) and opens every device; done() once
+    // all answered (errors are latched as a fault, the daemon still serves its API).
+    void start(StateStore::Loaded loaded, std::function<void()> done);
     // Trigger off, stage halted, state saved. Safe to call twice.
     void shutdown() noexcept;
     // Called by the loop-stall watchdog from its own thread: stops the train and the stage
@@ -109,8 +111,11 @@ class Instrument {
                                                   std::optional<double> q_um, SessionId origin);
     [[nodiscard]] boost::json::object history(std::size_t limit) const;
     [[nodiscard]] boost::json::object monitor() const;
-    proto::Result<boost::json::object> efficiency(const std::vector<double>& z_m,
-                                                  std::optional<double> q_um) const;
+    // model.efficiency: eta at each altitude, computed on the worker pool; `reply` runs on
+    // the loop. At most max_efficiency_altitudes altitudes (-32602 beyond).
+    static constexpr std::size_t max_efficiency_altitudes = 16384;
+    void efficiency(std::vector<double> z_m, std::optional<double> q_um,
+                    std::function<void(proto::Result<boost::json::object>)> reply) const;
     // Recovers the devices in error; the fault is cleared, and {"state"} replied, once all
     // have. -32000 naming the device when one has not (the fault stays latched), -32001
     // while another fault.clear runs. `reply` runs on the loop, at once or later.
@@ -124,6 +129,13 @@ class Instrument {
     struct Devices;
     void set_state_from_conditions(const std::string& reason);
     [[nodiscard]] std::optional<proto::RpcError> refuse_new_operation() const;
+    // -32602 naming `parameter` unless target_um is finite and inside the axis's soft limits.
+    [[nodiscard]] std::optional<proto::RpcError> check_target(drivers::Axis axis,
+                                                              std::string_view parameter,
+                                                              double target_um) const;
+    // check_target for every scan position of a calibration, backlash approach included.
+    [[nodiscard]] std::optional<proto::RpcError> check_scan(
+        const std::vector<double>& positions_um) const;
     void latch_fault(const drivers::Error& error, const std::string& where);
     void emit(std::string_view method, boost::json::object params, SessionId origin = kNoSession);
     std::uint64_t begin_operation(std::string kind, SessionId origin);
@@ -144,20 +156,25 @@ class Instrument {
                          std::function<void(drivers::Result<drivers::AcquiredProfile>)> done);
     void move_target_for(double s0_um, model::TargetMode mode, std::optional<double> q_um,
                          std::function<void(proto::Result<boost::json::object>)> done);
-    // Runs `write` on the disk thread, after every write queued before it; a failure is
-    // logged as "<what> failed: ...". `then` runs on the loop afterwards, failed or not.
-    void write_on_disk_thread(std::string what, std::function<void()> write,
-                              std::function<void()> then = {});
+    // Queues a write on the disk writer (disk_writer.hpp): in order, retried until it lands;
+    // `then` runs on the loop with its first outcome.
+    void write_on_disk(std::string what, std::string key, std::size_t bytes,
+                       std::function<void()> write,
+                       std::function<void(DiskWriter::Outcome)> then = {});
+    // Ends the running operation with `result` once `rec` is on disk (or its write failed:
+    // "persisted": false, retried).
+    void save_calibration_then_finish(const CalibrationRecord& rec, boost::json::object result);
+    // -32000 while the writes waiting for the disk hold too much memory for another
+    // recorded profile.
+    [[nodiscard]] std::optional<proto::RpcError> refuse_recording() const;
 
     const config::Config& cfg_;
     boost::asio::io_context& io_;
     Emit emit_;
     StateStore& store_;
-    boost::asio::thread_pool workers_{1};
+    mutable boost::asio::thread_pool workers_{1};  // model fits, plans, efficiency
     // The only user of store_ after start() (and before shutdown() joins it).
-    boost::asio::thread_pool disk_{1};
-    std::size_t pending_writes_ = 0;             // queued on disk_, not yet done (loop)
-    std::atomic<double> sim_disk_delay_s_{0.0};  // sim.control: a slow disk, per write
+    DiskWriter disk_;
     std::unique_ptr<Devices> dev_;
     bool simulated_ = false;
     InstrumentState state_ = InstrumentState::idle;
@@ -169,7 +186,8 @@ class Instrument {
     std::vector<boost::json::object> monitor_events_;
     std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
     std::atomic<std::int64_t> watchdog_stall_ms_{0};
-    std::string last_profile_file_;  // of the last recorded acquisition
+    std::string last_profile_file_;   // of the last recorded acquisition
+    std::string last_profile_error_;  // why it is not on disk (yet), if it is not
     std::optional<model::FocusFit> last_fit_;
     bool shut_down_ = false;
     bool clearing_fault_ = false;  // a fault.clear waits for device recoveries

@@ -137,6 +137,15 @@ int main(int argc, char** argv) {
     try {
         if (opt.check) {
             cfg = lidar::config::load(*opt.check, opt.overrides);
+            // What the start would read besides the file: the token must be there too.
+            if (cfg.api.tcp_enabled && !cfg.api.operator_token_file.empty()) {
+                try {
+                    (void)lidar::daemon::read_operator_token(cfg.api.operator_token_file);
+                } catch (const std::exception& e) {
+                    std::fprintf(stderr, "lidar-focusd: %s: %s\n", opt.check->c_str(), e.what());
+                    return 2;
+                }
+            }
             std::printf("%s: valid\n", opt.check->c_str());
             return 0;
         }
@@ -153,10 +162,18 @@ int main(int argc, char** argv) {
 
     asio::io_context io;
     std::optional<lidar::daemon::StateStore> store;
+    std::optional<lidar::daemon::StateDirLock> lock;
+    lidar::daemon::StateStore::Loaded loaded;
     try {
+        // Another instance is found before any device is touched: by its lock on the
+        // state directory, or by its answer on the API socket.
         store.emplace(cfg.state_dir);
+        lock.emplace(cfg.state_dir);
+        lidar::daemon::ApiServer::check_socket_free(cfg.api.unix_socket);
+        loaded = store->load();
     } catch (const std::exception& e) {
-        spdlog::critical("{}", e.what());
+        // A state file that is a directory, a FIFO, a device or too large: one line, no core.
+        spdlog::critical("state: {}", e.what());
         return 1;
     }
     lidar::daemon::ApiServer api(io, cfg);
@@ -235,7 +252,7 @@ int main(int argc, char** argv) {
     // The heartbeat runs from the start, so that slow device opens are not taken for a
     // stalled loop by the watchdog.
     arm_tick();
-    instrument->start([&] {
+    instrument->start(std::move(loaded), [&] {
         try {
             api.start();
         } catch (const std::exception& e) {

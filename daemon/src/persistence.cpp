@@ -1,6 +1,9 @@
 #include "persistence.hpp"
 
+#include <lidar/config/text_file.hpp>
+
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -339,7 +342,7 @@ auto load_document(const fs::path& path, std::string_view key, Decode decode,
                    std::vector<std::string>& problems)
     -> std::vector<decltype(decode(json::value{}, std::string{}))> {
     using Item = decltype(decode(json::value{}, std::string{}));
-    const std::optional<std::string> text = read_file_if_exists(path);
+    const std::optional<std::string> text = read_file_if_exists(path, max_state_file_bytes);
     if (!text) return {};
     try {
         const json::object root = parse_document(*text);
@@ -385,24 +388,55 @@ bool create_file_atomically(const fs::path& path, std::string_view contents) {
     return true;
 }
 
-std::optional<std::string> read_file_if_exists(const fs::path& path) {
-    UniqueFd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC));
-    if (!fd) {
-        if (errno == ENOENT) return std::nullopt;
-        throw_errno(errno, "read " + path.string());
+std::optional<std::string> read_file_if_exists(const fs::path& path, std::size_t max_bytes) {
+    return config::read_regular_file_if_exists(path, max_bytes);
+}
+
+std::size_t remove_stale_temporaries(const fs::path& dir) {
+    std::size_t removed = 0;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(dir, ec)) {
+        const std::string name = entry.path().filename().string();
+        // ".<target>.tmp.<pid>.<n>", as TemporaryFile names them.
+        if (name.size() < 2 || name[0] != '.' || name.find(".tmp.") == std::string::npos) continue;
+        std::error_code type_ec;
+        if (!entry.is_regular_file(type_ec)) continue;
+        if (::unlink(entry.path().c_str()) == 0) ++removed;
     }
-    std::string text;
-    char buffer[65536];
-    for (;;) {
-        const ssize_t n = ::read(fd.get(), buffer, sizeof buffer);
-        if (n < 0) {
-            if (errno == EINTR) continue;
-            throw_errno(errno, "read " + path.string());
+    return removed;
+}
+
+StateDirLock::StateDirLock(const fs::path& dir) {
+    const fs::path path = dir / ".lock";
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW | O_NONBLOCK, 0640);
+    if (fd_ < 0) throw_errno(errno, "state directory " + dir.string() + ": lock file " + path.string());
+    struct stat st {};
+    if (::fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) {
+        ::close(fd_);
+        throw std::runtime_error("state directory " + dir.string() + ": " + path.string() +
+                                 " is not a regular file");
+    }
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+        const int error = errno;
+        char holder[32] = {};
+        const ssize_t n = ::pread(fd_, holder, sizeof holder - 1, 0);
+        ::close(fd_);
+        fd_ = -1;
+        if (error == EWOULDBLOCK) {
+            std::string pid(holder, n > 0 ? static_cast<std::size_t>(n) : 0);
+            while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
+            throw std::runtime_error("state directory " + dir.string() +
+                                     " is in use by another lidar-focusd" +
+                                     (pid.empty() ? std::string() : " (pid " + pid + ")"));
         }
-        if (n == 0) break;
-        text.append(buffer, static_cast<std::size_t>(n));
+        throw_errno(error, "state directory " + dir.string() + ": lock " + path.string());
     }
-    return text;
+    const std::string pid = std::to_string(::getpid()) + "\n";
+    if (::ftruncate(fd_, 0) == 0) (void)!::pwrite(fd_, pid.data(), pid.size(), 0);
+}
+
+StateDirLock::~StateDirLock() {
+    if (fd_ >= 0) ::close(fd_);
 }
 
 // --- StateStore ----------------------------------------------------------------------
@@ -441,6 +475,8 @@ std::vector<CalibrationRecord> StateStore::load_history(std::vector<std::string>
 
 StateStore::Loaded StateStore::load() {
     Loaded loaded;
+    loaded.stale_temporaries = remove_stale_temporaries(dir_) +
+                               remove_stale_temporaries(dir_ / "profiles");
     loaded.problems = pending_problems_;
     loaded.history = load_history(loaded.problems);
     history_ = loaded.history;
@@ -451,17 +487,26 @@ StateStore::Loaded StateStore::load() {
 }
 
 void StateStore::append_calibration(const CalibrationRecord& record) {
+    add_calibration(record);
+    flush();
+}
+
+void StateStore::add_calibration(const CalibrationRecord& record) {
     if (!history_loaded_) {
         history_ = load_history(pending_problems_);
         history_loaded_ = true;
     }
-    std::vector<CalibrationRecord> next;
-    const std::size_t keep = std::min(history_.size(), max_history - 1);
-    next.reserve(keep + 1);
-    next.insert(next.end(), history_.end() - static_cast<std::ptrdiff_t>(keep), history_.end());
-    next.push_back(record);
-    write_file_atomically(dir_ / calibrations_file, encode_document("calibrations", next));
-    history_ = std::move(next);
+    history_.push_back(record);
+    if (history_.size() > max_history)
+        history_.erase(history_.begin(),
+                       history_.begin() + static_cast<std::ptrdiff_t>(history_.size() - max_history));
+    unsaved_ = true;
+}
+
+void StateStore::flush() {
+    if (!unsaved_) return;
+    write_file_atomically(dir_ / calibrations_file, encode_document("calibrations", history_));
+    unsaved_ = false;
 }
 
 void StateStore::save_stage(const std::vector<StageReference>& axes) {

@@ -68,17 +68,27 @@ class StateStore {
         std::vector<StageReference> stage;
         // One message per corrupt file: "<path>: <what was wrong>; kept as <new path>".
         std::vector<std::string> problems;
+        // Temporary files of interrupted writes (".stage.json.tmp.<pid>.<n>") removed.
+        std::size_t stale_temporaries = 0;
     };
-    // Loads both files. Missing files are empty state; a corrupt one is moved aside (see
+    // Removes the temporaries that interrupted writes left (the daemon holds the state
+    // directory's lock, so none is being written), then loads both files. Missing files are empty state; a corrupt one is moved aside (see
     // the file comment). Throws std::runtime_error only when a file exists but cannot be
     // read or moved aside.
     Loaded load();
 
     // Appends to the history (loading it first if load() has not been called), keeps the
     // newest max_history records and rewrites calibrations.json atomically. Throws
-    // std::runtime_error on I/O failure; the old file and the in-memory history then stay
-    // as they were.
+    // std::runtime_error on I/O failure (a full disk): the old file stays intact and the
+    // record stays in the in-memory history, unsaved, so that flush() or the next append
+    // writes it. Nothing appended is dropped.
     void append_calibration(const CalibrationRecord& record);
+    // The first half of append_calibration: into the in-memory history, unsaved, no I/O
+    // (the history file is read first if it has not been). Throws only if that read does.
+    void add_calibration(const CalibrationRecord& record);
+    // Writes the history if a record is unsaved; nothing otherwise. Throws as above.
+    void flush();
+    [[nodiscard]] bool unsaved() const noexcept { return unsaved_; }
 
     // Rewrites stage.json atomically with these axes. Throws std::runtime_error on I/O
     // failure (the old file stays intact).
@@ -91,10 +101,27 @@ class StateStore {
 
     std::filesystem::path dir_;
     bool history_loaded_ = false;
+    bool unsaved_ = false;  // history_ holds a record calibrations.json does not
     std::vector<CalibrationRecord> history_;
     // Problems found by an append_calibration() that had to load first; the next load()
     // reports them.
     std::vector<std::string> pending_problems_;
+};
+
+// An exclusive lock on the state directory (flock on "<dir>/.lock", which holds the pid of
+// the holder), kept for the object's lifetime: two daemons never share a state directory,
+// and the one that starts second stops before it touches a device. Throws
+// std::runtime_error naming the directory (and the holder's pid) when another process holds
+// it, or the lock file cannot be made. The lock goes with the process, even on kill -9.
+class StateDirLock {
+  public:
+    explicit StateDirLock(const std::filesystem::path& dir);
+    ~StateDirLock();
+    StateDirLock(const StateDirLock&) = delete;
+    StateDirLock& operator=(const StateDirLock&) = delete;
+
+  private:
+    int fd_ = -1;
 };
 
 // Atomic whole-file write: a temporary file in path's directory, write, fsync, rename onto
@@ -109,8 +136,17 @@ void write_file_atomically(const std::filesystem::path& path, std::string_view c
 [[nodiscard]] bool create_file_atomically(const std::filesystem::path& path,
                                           std::string_view contents);
 
-// The whole content of path, or nullopt if it does not exist. Throws std::system_error
-// naming path on any other failure.
-std::optional<std::string> read_file_if_exists(const std::filesystem::path& path);
+// The largest state file read back (1000 calibrations are about 0.5 MB).
+inline constexpr std::size_t max_state_file_bytes = 16U << 20U;
+
+// The whole content of path, or nullopt if it does not exist. Only a regular file of at
+// most max_bytes is read (never a directory, FIFO or device): anything else throws
+// config::FileError (a std::runtime_error) naming path.
+std::optional<std::string> read_file_if_exists(const std::filesystem::path& path,
+                                               std::size_t max_bytes = max_state_file_bytes);
+
+// Removes the temporary files that interrupted atomic writes left in dir
+// (".<name>.tmp.<pid>.<n>"). Returns how many. Never throws.
+std::size_t remove_stale_temporaries(const std::filesystem::path& dir);
 
 }  // namespace lidar::daemon

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <stdexcept>
 
@@ -295,7 +296,9 @@ TEST(AtomicWrite, CreateNeverReplaces) {
     EXPECT_THAT(entries(scratch.path()), ElementsAre("f.txt"));
 }
 
-TEST(StateStore, FailedAppendKeepsTheFileAndTheHistory) {
+// A full disk: the append fails, the file keeps what it had, and the record is not dropped:
+// the next write (flush() or another append) puts it on disk.
+TEST(StateStore, FailedAppendKeepsTheFileAndTheRecordForTheNextWrite) {
     ScratchDir scratch;
     StateStore store(scratch.path());
     (void)store.load();
@@ -305,14 +308,87 @@ TEST(StateStore, FailedAppendKeepsTheFileAndTheHistory) {
         test::FileSizeLimit limit(before.size() + 10);  // the rewrite with two records is longer
         ASSERT_TRUE(limit.ok());
         EXPECT_THROW(store.append_calibration(record(2)), std::runtime_error);
+        EXPECT_TRUE(store.unsaved());
+        EXPECT_THROW(store.flush(), std::runtime_error);  // still full
     }
     EXPECT_EQ(slurp(scratch.path() / "calibrations.json"), before);
     EXPECT_THAT(entries(scratch.path()), ElementsAre("calibrations.json"));
-    store.append_calibration(record(3));
-    const auto loaded = StateStore(scratch.path()).load();
+    store.flush();  // space again
+    EXPECT_FALSE(store.unsaved());
+    auto loaded = StateStore(scratch.path()).load();
     ASSERT_EQ(loaded.history.size(), 2u);
+    expect_same(loaded.history[1], record(2));
+    store.append_calibration(record(3));
+    loaded = StateStore(scratch.path()).load();
+    ASSERT_EQ(loaded.history.size(), 3u);
     expect_same(loaded.history[0], record(1));
-    expect_same(loaded.history[1], record(3));
+    expect_same(loaded.history[1], record(2));
+    expect_same(loaded.history[2], record(3));
+}
+
+TEST(StateStore, FlushWithNothingUnsavedWritesNothing) {
+    ScratchDir scratch;
+    StateStore store(scratch.path());
+    (void)store.load();
+    store.flush();
+    EXPECT_TRUE(entries(scratch.path()).empty());
+}
+
+// A kill during a write leaves ".<name>.tmp.<pid>.<n>" behind: the next start removes them
+// (and nothing else).
+TEST(StateStore, LoadRemovesTheTemporariesOfInterruptedWrites) {
+    ScratchDir scratch;
+    fs::create_directories(scratch.path() / "profiles");
+    spit(scratch.path() / ".stage.json.tmp.4242.0", "{\"form");
+    spit(scratch.path() / ".calibrations.json.tmp.4242.7", "");
+    spit(scratch.path() / "profiles" / ".a2612171.234567.tmp.99.1", "x");
+    spit(scratch.path() / "profiles" / "a2612171.234567", "kept");
+    spit(scratch.path() / "notes.tmp.txt", "kept");
+    const auto loaded = StateStore(scratch.path()).load();
+    EXPECT_EQ(loaded.stale_temporaries, 3u);
+    EXPECT_THAT(entries(scratch.path()), ElementsAre("notes.tmp.txt", "profiles"));
+    EXPECT_THAT(entries(scratch.path() / "profiles"), ElementsAre("a2612171.234567"));
+}
+
+// A state file that is a directory once aborted the daemon, a FIFO hung its start and a
+// link to /dev/zero grew it without bound: each is refused with one line naming the path.
+TEST(StateStore, AStateFileThatIsNotARegularFileIsRefusedNamingIt) {
+    for (const std::string name : {"calibrations.json", "stage.json"}) {
+        SCOPED_TRACE(name);
+        struct Case {
+            std::string kind;
+            std::function<void(const fs::path&)> make;
+        };
+        const std::vector<Case> cases = {
+            {"a directory", [](const fs::path& p) { fs::create_directories(p); }},
+            {"a FIFO", [](const fs::path& p) { ASSERT_EQ(::mkfifo(p.c_str(), 0644), 0); }},
+            {"a character device", [](const fs::path& p) { fs::create_symlink("/dev/zero", p); }},
+            {"larger than", [](const fs::path& p) {
+                 spit(p, "{}");
+                 fs::resize_file(p, max_state_file_bytes + 1);
+             }}};
+        for (const auto& c : cases) {
+            SCOPED_TRACE(c.kind);
+            ScratchDir scratch;
+            const fs::path path = scratch.path() / name;
+            c.make(path);
+            EXPECT_THAT([&] { (void)StateStore(scratch.path()).load(); },
+                        ::testing::ThrowsMessage<std::runtime_error>(
+                            ::testing::AllOf(HasSubstr(path.string()), HasSubstr(c.kind))));
+        }
+    }
+}
+
+TEST(StateDirLock, ASecondHolderIsRefusedUntilTheFirstLetsGo) {
+    ScratchDir scratch;
+    {
+        StateDirLock first(scratch.path());
+        EXPECT_THAT([&] { StateDirLock second(scratch.path()); },
+                    ::testing::ThrowsMessage<std::runtime_error>(::testing::AllOf(
+                        HasSubstr("in use by another lidar-focusd"),
+                        HasSubstr("pid " + std::to_string(::getpid())))));
+    }
+    EXPECT_NO_THROW(StateDirLock again(scratch.path()));
 }
 
 }  // namespace
