@@ -195,8 +195,8 @@ void Session::send(std::string line) {
     if (outbox_.size() >= server_.cfg.api.max_queued_messages ||
         queued_bytes_ + line.size() > server_.cfg.api.max_queued_bytes) {
         spdlog::warn(
-            "api: session {} dropped: {} messages, {} bytes queued (a client that does not read)",
-            id_, outbox_.size(), queued_bytes_);
+            "api: session {} dropped: {} bytes in {} messages queued (a client that does not read)",
+            id_, queued_bytes_, outbox_.size());
         closing_ = true;
         close();
         return;

@@ -1602,6 +1602,9 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
         if (dev_->sim_trigger) {
             r["pulses_emitted"] = dev_->sim_trigger->pulses_emitted();
             r["pulses_while_inhibited"] = dev_->sim_trigger->pulses_while_inhibited();
+            r["pulses_above_max_rate"] = dev_->sim_trigger->pulses_above_max_rate();
+            r["shortest_pulse_interval_s"] = dev_->sim_trigger->shortest_pulse_interval_s();
+            r["max_rate_hz"] = dev_->sim_trigger->settings().max_rate_hz;
             r["inhibit_input"] = dev_->sim_trigger->inhibit_input();
             r["output_active"] = dev_->sim_trigger->output_active();
         }
@@ -1612,6 +1615,7 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
             o["physical_um"] = m->physical_position_um();
             o["motor_um"] = m->motor_position_um();
             o["moves_started"] = m->moves_started();
+            o["limit_hits"] = m->limit_hits();
             o["busy"] = m->state(false).busy;
             mech.push_back(std::move(o));
         }
@@ -1652,6 +1656,26 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
             return rpc(proto::kInvalidParams, "unknown stage fault '" + f + "'");
         return json::object{};
     }
+    if (a == "digitizer_fault") {
+        // The simulated digitizer's faults: a crash (the link drops), acquisitions that
+        // never finish (a stuck recorder), corrupt data for the next acquisitions.
+        const auto* v = params.if_contains("fault");
+        if (!v || !v->is_string() || !dev_->sim_digitizer)
+            return rpc(proto::kInvalidParams,
+                       "parameter 'fault' (disconnect, timeouts, corrupt, none) is required");
+        const std::string f(v->as_string());
+        if (f == "disconnect")
+            dev_->sim_digitizer->inject_disconnect();
+        else if (f == "timeouts")
+            dev_->sim_digitizer->inject_timeouts(true);
+        else if (f == "corrupt")
+            dev_->sim_digitizer->inject_corrupt_data(1);
+        else if (f == "none")
+            dev_->sim_digitizer->inject_timeouts(false);
+        else
+            return rpc(proto::kInvalidParams, "unknown digitizer fault '" + f + "'");
+        return json::object{};
+    }
     if (a == "set_disk_delay") {
         // A slow disk: every state or profile write waits this long first (on the disk
         // thread), so that tests can prove that writes do not hold up the loop.
@@ -1681,8 +1705,8 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
     }
     return rpc(proto::kInvalidParams,
                "unknown sim action '" + a +
-                   "' (status, set_inhibit, stage_fault, set_disk_delay, set_disk_full, "
-                   "stall_loop)");
+                   "' (status, set_inhibit, stage_fault, digitizer_fault, set_disk_delay, "
+                   "set_disk_full, stall_loop)");
 }
 
 }  // namespace lidar::daemon

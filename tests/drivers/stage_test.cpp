@@ -460,6 +460,25 @@ TEST(FocusStage, SyncDuringHomingIsRefused) {
                 1.0);
 }
 
+// The simulated mechanism counts runs onto a limit switch (the soak's invariant), once
+// per arrival, not per poll while it stays there.
+TEST(SimStageMechanism, CountsEachRunOntoALimitSwitch) {
+    SimAxisSettings s;
+    s.travel_max_um = 2000.0;
+    s.start_position_um = 1500.0;
+    SimStageMechanism m(s);
+    EXPECT_EQ(m.limit_hits(), 0U);
+    m.command_move(1000.0);  // counter 0 at power-on: physical 2500, beyond the switch
+    for (int i = 0; i < 200 && m.state(false).busy; ++i) std::this_thread::sleep_for(5ms);
+    EXPECT_TRUE(m.state(false).limit_positive);
+    (void)m.state(false);
+    EXPECT_EQ(m.limit_hits(), 1U);
+    m.command_move(m.state(false).counter_um - 500.0);
+    for (int i = 0; i < 200 && m.state(false).busy; ++i) std::this_thread::sleep_for(5ms);
+    EXPECT_FALSE(m.state(false).limit_positive);
+    EXPECT_EQ(m.limit_hits(), 1U);
+}
+
 TEST(FocusStage, EveryRequestGetsExactlyOneMoveDone) {
     Rig rig;
     rig.home_ok();

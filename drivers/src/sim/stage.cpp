@@ -78,8 +78,10 @@ void SimStageMechanism::step_locked(double dt) {
         target_counter_ = s_.home_offset_um;
     }
     // Limit switches stop the motor where they are.
+    const bool was_on_limit = limit_pos_ || limit_neg_;
     limit_pos_ = next >= s_.travel_max_um;
     limit_neg_ = next <= s_.travel_min_um;
+    if ((limit_pos_ || limit_neg_) && !was_on_limit) ++limit_hits_;
     if (limit_pos_ || limit_neg_) {
         next = std::clamp(next, s_.travel_min_um, s_.travel_max_um);
         velocity_ = 0.0;
@@ -111,6 +113,12 @@ void SimStageMechanism::advance_locked(Clock::time_point now) {
         limit_pos_ = motor_ >= s_.travel_max_um;
         limit_neg_ = motor_ <= s_.travel_min_um;
     }
+}
+
+std::uint64_t SimStageMechanism::limit_hits() {
+    std::lock_guard lock(m_);
+    advance_locked(Clock::now());
+    return limit_hits_;
 }
 
 void SimStageMechanism::command_move(double target_um) {

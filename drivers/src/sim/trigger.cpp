@@ -1,6 +1,7 @@
 #include "lidar/drivers/sim/trigger.hpp"
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -20,6 +21,10 @@ struct SimTriggerHardware {
     std::atomic<bool> output{false};
     std::atomic<std::uint64_t> pulses{0};
     std::atomic<std::uint64_t> pulses_while_inhibited{0};
+    // Pulses that followed the previous one sooner than one period of max_rate_hz (device
+    // time, with 1 % for the clock's jitter): must stay 0.
+    std::atomic<std::uint64_t> pulses_above_max_rate{0};
+    std::atomic<double> shortest_interval_s{0.0};  // device seconds; 0 before two pulses
 
     [[nodiscard]] bool has(sim::SimTriggerFault fault) const noexcept {
         return (faults.load() & static_cast<unsigned>(fault)) != 0U;
@@ -32,8 +37,12 @@ namespace {
 
 class SimTriggerLines final : public detail::TriggerLines {
   public:
-    SimTriggerLines(std::string name, std::shared_ptr<detail::SimTriggerHardware> hardware)
-        : name_(std::move(name)), hw_(std::move(hardware)) {}
+    SimTriggerLines(std::string name, std::shared_ptr<detail::SimTriggerHardware> hardware,
+                    double time_scale, double max_rate_hz)
+        : name_(std::move(name)),
+          hw_(std::move(hardware)),
+          time_scale_(time_scale),
+          shortest_allowed_s_(0.99 / max_rate_hz) {}
 
     Status set_output(bool active) override {
         if (hw_->has(sim::SimTriggerFault::output_write_error)) {
@@ -47,6 +56,16 @@ class SimTriggerLines final : public detail::TriggerLines {
             if (hw_->inhibit.load() || hw_->has(sim::SimTriggerFault::stuck_inhibit_asserted)) {
                 ++hw_->pulses_while_inhibited;
             }
+            const auto now = std::chrono::steady_clock::now();
+            if (any_pulse_) {
+                const double interval_s =
+                    std::chrono::duration<double>(now - last_pulse_).count() * time_scale_;
+                const double shortest = hw_->shortest_interval_s.load();
+                if (shortest == 0.0 || interval_s < shortest) hw_->shortest_interval_s = interval_s;
+                if (interval_s < shortest_allowed_s_) ++hw_->pulses_above_max_rate;
+            }
+            last_pulse_ = now;
+            any_pulse_ = true;
         }
         hw_->output = active;
         return {};
@@ -69,6 +88,11 @@ class SimTriggerLines final : public detail::TriggerLines {
   private:
     std::string name_;
     std::shared_ptr<detail::SimTriggerHardware> hw_;
+    double time_scale_;
+    double shortest_allowed_s_;
+    // Called with the engine's mutex held, one call at a time: no atomics needed here.
+    std::chrono::steady_clock::time_point last_pulse_{};
+    bool any_pulse_ = false;
 };
 
 std::string number(double value) {
@@ -109,7 +133,8 @@ Status SimTrigger::open() {
     if (status().state != DeviceState::unconfigured) {
         return make_error(errc::busy, settings_.name + ": already open");
     }
-    return engine_->open(std::make_unique<SimTriggerLines>(settings_.name, hardware_));
+    return engine_->open(std::make_unique<SimTriggerLines>(
+        settings_.name, hardware_, settings_.time_scale, settings_.max_rate_hz));
 }
 
 void SimTrigger::close() noexcept {
@@ -163,6 +188,14 @@ void SimTrigger::clear_fault() {
 
 std::uint64_t SimTrigger::pulses_emitted() const noexcept {
     return hardware_->pulses.load();
+}
+
+std::uint64_t SimTrigger::pulses_above_max_rate() const noexcept {
+    return hardware_->pulses_above_max_rate.load();
+}
+
+double SimTrigger::shortest_pulse_interval_s() const noexcept {
+    return hardware_->shortest_interval_s.load();
 }
 
 std::uint64_t SimTrigger::pulses_while_inhibited() const noexcept {

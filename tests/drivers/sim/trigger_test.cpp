@@ -155,6 +155,24 @@ TEST(SimTrigger, SlowestAcceptedRateFiresOncePerPeriod) {
     rig.trigger->stop();
 }
 
+// The simulated output line measures every interval between pulses: at the maximum rate,
+// and across trains stopped and started again at once, none is shorter than one period.
+TEST(SimTrigger, NoPulseFollowsSoonerThanThePeriodOfTheMaximumRate) {
+    Rig rig(sim_settings(20.0));  // max 100 Hz device time, 2000 Hz real
+    rig.open_and_arm();
+    ASSERT_TRUE(rig.trigger->start(100.0).ok());
+    std::this_thread::sleep_for(150ms);
+    for (int i = 0; i < 20; ++i) {
+        rig.trigger->stop();
+        ASSERT_TRUE(rig.trigger->start(i % 2 == 0 ? 100.0 : 57.0).ok());
+        std::this_thread::sleep_for(3ms);
+    }
+    rig.trigger->stop();
+    EXPECT_GT(rig.trigger->pulses_emitted(), 50U);
+    EXPECT_EQ(rig.trigger->pulses_above_max_rate(), 0U);
+    EXPECT_GE(rig.trigger->shortest_pulse_interval_s(), 0.99 / 100.0);
+}
+
 TEST(SimTrigger, StartWhileInhibitedIsRefused) {
     Rig rig;
     rig.trigger->set_inhibit(true);

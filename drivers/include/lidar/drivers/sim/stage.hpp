@@ -89,6 +89,9 @@ class SimStageMechanism {
     double motor_position_um();
     // Moves made since construction (every command_move/command_home that started motion).
     std::uint64_t moves_started();
+    // Times the carriage ran onto a limit switch since construction: the motion layer's
+    // soft limits should keep this at 0.
+    std::uint64_t limit_hits();
     // When the axis last came to rest (steady_clock, which is CLOCK_MONOTONIC and so
     // comparable between processes on one machine): for latency measurements.
     std::chrono::steady_clock::time_point last_stop_time();
@@ -122,6 +125,7 @@ class SimStageMechanism {
     bool limit_pos_ = false;
     bool limit_neg_ = false;
     std::uint64_t moves_ = 0;
+    std::uint64_t limit_hits_ = 0;
     Clock::time_point stopped_at_{};
     std::mt19937_64 rng_;
 };

@@ -91,6 +91,10 @@ class SimTrigger final : public LaserTrigger {
     [[nodiscard]] std::uint64_t pulses_emitted() const noexcept;
     // Pulses that went active while the inhibit input was asserted (or stuck asserted).
     [[nodiscard]] std::uint64_t pulses_while_inhibited() const noexcept;
+    // Pulses that came sooner than one period of max_rate_hz after the previous one (device
+    // time, 1 % allowed for jitter), and the shortest interval seen (0 before two pulses).
+    [[nodiscard]] std::uint64_t pulses_above_max_rate() const noexcept;
+    [[nodiscard]] double shortest_pulse_interval_s() const noexcept;
     [[nodiscard]] bool output_active() const noexcept;
     // A thread-safe callable returning pulses_emitted(), for a simulated digitizer. It
     // stays valid (and keeps the last count) after this SimTrigger is destroyed.
