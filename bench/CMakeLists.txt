@@ -30,3 +30,18 @@ target_link_libraries(api_bench PRIVATE lidar::proto benchmark::benchmark Thread
 target_compile_definitions(api_bench PRIVATE LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}")
 add_dependencies(api_bench lidar-focusd)
 lidar_set_warnings(api_bench)
+
+# lidar-soak: 24 hours of simulated instrument time with faults injected at random and the
+# safety and durability invariants checked after every event (docs/RELIABILITY.md). Not a
+# Google Benchmark program: it reports violations and figures, and exits 1 on a violation.
+add_executable(lidar-soak ${PROJECT_SOURCE_DIR}/bench/soak/soak.cpp)
+target_link_libraries(lidar-soak PRIVATE lidarctl_connection)
+target_compile_definitions(lidar-soak PRIVATE LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}")
+add_dependencies(lidar-soak lidar-focusd)
+lidar_set_warnings(lidar-soak)
+if(LIDAR_BUILD_TESTS)
+  # Two simulated hours (about 20 s): the soak itself must keep working. The 24-hour run and
+  # its figures are in docs/RELIABILITY.md.
+  add_test(NAME soak.short COMMAND lidar-soak --hours 2 --time-scale 500 --seed 7)
+  set_tests_properties(soak.short PROPERTIES LABELS acceptance TIMEOUT 300)
+endif()
