@@ -212,6 +212,24 @@ TEST(Durability, AStateFileThatIsNotAFileStopsTheStartWithOneLine) {
     }
 }
 
+// --check-config on a FIFO once hung, on /dev/zero grew without bound: exit 2 at once,
+// one line naming the path.
+TEST(Durability, CheckConfigRefusesAFileThatIsNotAFile) {
+    const auto dir = temp_dir("durable-check-fifo");
+    fs::create_directories(dir);
+    const auto fifo = dir / "lidar-focusd.toml";
+    ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+    const auto zero = dir / "zero.toml";
+    fs::create_symlink("/dev/zero", zero);
+    for (const auto& path : {fifo, zero, dir}) {
+        SCOPED_TRACE(path.string());
+        EXPECT_EQ(run_to_exit("--check-config " + path.string(), dir / "log"), 2);
+        const std::string log = read_text(dir / "log");
+        EXPECT_NE(log.find(path.string()), std::string::npos) << log;
+        EXPECT_NE(log.find("not a regular file"), std::string::npos) << log;
+    }
+}
+
 TEST(Durability, ASecondDaemonIsRefusedAndTheFirstKeepsServing) {
     const auto dir = temp_dir("durable-second");
     Daemon first(dir);
