@@ -265,7 +265,7 @@ class Soak {
     double uniform(double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng_); }
     bool chance(double p) { return std::bernoulli_distribution(p)(rng_); }
 
-    // Half of the events are what an operator or a campaign script does next (clear the
+    // Three in five events are what an operator or a campaign script does next (clear the
     // fault, home, arm, calibrate, acquire), so that the instrument works most of the time
     // and the faults and hostile requests land on a busy instrument.
     void routine() {
@@ -309,7 +309,7 @@ class Soak {
     }
 
     void event() {
-        if (chance(0.5)) {
+        if (chance(0.6)) {
             routine();
             return;
         }
@@ -467,9 +467,16 @@ class Soak {
         if (n.method == "operation.done" || n.method == "stage.move_done") {
             const auto id = p.at("operation").as_int64();
             if (++done_[id] > 1) violation("operation " + std::to_string(id) + " ended twice");
+            const std::string kind(p.at("kind").as_string());
+            const bool ok = p.at("ok").as_bool();
+            ++ended_[kind + (ok ? " ok" : n.method == "stage.move_done"
+                                              ? " failed"
+                                              : " " + std::to_string(p.at("error")
+                                                                         .as_object()
+                                                                         .at("code")
+                                                                         .as_int64()))];
             if (n.method == "operation.done" && p.at("ok").as_bool()) {
                 const auto& r = p.at("result").as_object();
-                const std::string kind(p.at("kind").as_string());
                 if (kind == "calibrate") {
                     ++calibrations_done_;
                     if (r.at("persisted").as_bool()) {
@@ -598,6 +605,8 @@ class Soak {
         for (const auto& [k, n] : events_) std::printf("  %-26s %6zu\n", k.c_str(), n);
         std::printf("refused requests (method code: count):\n");
         for (const auto& [k, n] : refused_) std::printf("  %-32s %6zu\n", k.c_str(), n);
+        std::printf("operations and moves ended (kind outcome: count):\n");
+        for (const auto& [k, n] : ended_) std::printf("  %-32s %6zu\n", k.c_str(), n);
         std::printf("operations with an id: %zu, each ended once: %s\n", started_.size(),
                     violations_ == 0 ? "yes" : "see above");
         std::printf("calibrations done: %zu (persisted at once: %zu), profiles on disk: %zu\n",
@@ -623,6 +632,7 @@ class Soak {
     bool armed_since_check_ = false;
     std::map<std::string, std::size_t> events_;
     std::map<std::string, std::size_t> refused_;
+    std::map<std::string, std::size_t> ended_;
     std::map<std::int64_t, std::string> started_;
     std::map<std::int64_t, int> done_;
     std::size_t calibrations_done_ = 0;

@@ -1671,7 +1671,7 @@ proto::Result<json::object> Instrument::sim_control(const json::object& params) 
         else if (f == "corrupt")
             dev_->sim_digitizer->inject_corrupt_data(1);
         else if (f == "none")
-            dev_->sim_digitizer->inject_timeouts(false);
+            dev_->sim_digitizer->clear_faults();  // the link is back, acquisitions finish
         else
             return rpc(proto::kInvalidParams, "unknown digitizer fault '" + f + "'");
         return json::object{};
