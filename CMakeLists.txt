@@ -41,6 +41,12 @@ if(LIDAR_SANITIZE)
   if(LIDAR_SANITIZE MATCHES "undefined")
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
+  if(LIDAR_SANITIZE MATCHES "thread")
+    # GCC warns that TSan does not model std::atomic_thread_fence, which ends every Asio
+    # completion handler; Asio's handlers synchronise through its scheduler's mutexes,
+    # which TSan does see, so the warning (once per Asio user) says nothing here.
+    add_compile_options(-Wno-tsan)
+  endif()
 endif()
 
 if(LIDAR_BUILD_FUZZERS)

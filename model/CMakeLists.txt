@@ -26,3 +26,11 @@ lidar_set_warnings(lidar_model)
 if(LIDAR_OPTIMIZE_MODEL)
   target_compile_options(lidar_model PRIVATE -O2)
 endif()
+# ThreadSanitizer leaves the model uninstrumented: its instrumentation of every load and
+# store made the scan planning take ~50 s even at -O2, past the end-to-end tests' limits,
+# and starved the simulated laser of CPU. The model is pure computation on what it is given
+# (no threads, no shared state); the daemon and the simulated digitizer hand it scenes they
+# copied, so a race on shared data still shows at that copy, in instrumented code.
+if(LIDAR_SANITIZE MATCHES "thread")
+  target_compile_options(lidar_model PRIVATE -fno-sanitize=thread)
+endif()
