@@ -1302,11 +1302,13 @@ void Instrument::move_target_for(double s0_um, model::TargetMode mode, std::opti
 // it (storage.written then says so).
 void Instrument::save_calibration_then_finish(const CalibrationRecord& rec, json::object result) {
     const std::uint64_t id = op_->id;
-    // Retried as it is: the record goes into the store's history once, then every attempt
-    // writes whatever that history holds unsaved.
+    // Retried as it is: the record goes into the store's history once (on the first
+    // attempt that gets as far), then every attempt writes whatever that history holds
+    // unsaved. No key: a later calibration must not supersede this write, which may not
+    // have added its record yet.
     auto added = std::make_shared<bool>(false);
     write_on_disk(
-        "saving the calibration of " + rec.time_iso, "calibrations.json", 4096,
+        "saving the calibration of " + rec.time_iso, "", 4096,
         [this, rec, added] {
             if (!*added) {
                 store_.add_calibration(rec);

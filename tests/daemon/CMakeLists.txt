@@ -2,6 +2,7 @@
 add_executable(daemon_unit_tests
   licel_file_test.cpp
   persistence_test.cpp
+  disk_writer_test.cpp
 )
 target_link_libraries(daemon_unit_tests PRIVATE lidar_daemon_core
                       GTest::gmock GTest::gtest_main)

@@ -103,16 +103,19 @@ TEST(Durability, AFullDiskReachesTheClientAndNothingIsLost) {
         const auto error_note = c.wait_note("storage.error", std::nullopt, 10s);
         ASSERT_TRUE(error_note);
 
-        const auto cal = operation_of(c.call("focus.calibrate", small_calibration()));
-        const auto cal_done = c.wait_note("operation.done", cal, 120s);
-        ASSERT_TRUE(cal_done) << d.log();
-        const auto& cr = cal_done->at("params").as_object().at("result").as_object();
-        EXPECT_FALSE(cr.at("persisted").as_bool()) << json::serialize(cr);
-        EXPECT_TRUE(cr.at("persist_error").is_string());
+        // Two calibrations on the full disk: neither write may stand in for the other.
+        for (int i = 0; i < 2; ++i) {
+            const auto cal = operation_of(c.call("focus.calibrate", small_calibration()));
+            const auto cal_done = c.wait_note("operation.done", cal, 120s);
+            ASSERT_TRUE(cal_done) << d.log();
+            const auto& cr = cal_done->at("params").as_object().at("result").as_object();
+            EXPECT_FALSE(cr.at("persisted").as_bool()) << json::serialize(cr);
+            EXPECT_TRUE(cr.at("persist_error").is_string());
+        }
         auto status = result(c.call("status.get"));
-        EXPECT_GE(status.at("unsaved_writes").as_int64(), 2) << json::serialize(status);
+        EXPECT_GE(status.at("unsaved_writes").as_int64(), 3) << json::serialize(status);
         EXPECT_TRUE(status.at("storage_error").is_string());
-        EXPECT_EQ(history_size(c), 1U);  // in memory, not lost
+        EXPECT_EQ(history_size(c), 2U);  // in memory, not lost
 
         full["value"] = false;
         ASSERT_TRUE(sim_action(c, "set_disk_full", full));
@@ -134,7 +137,7 @@ TEST(Durability, AFullDiskReachesTheClientAndNothingIsLost) {
     Daemon again(dir);
     Client c(again.socket());
     ASSERT_TRUE(c.connected()) << again.log();
-    EXPECT_EQ(history_size(c), 1U);
+    EXPECT_EQ(history_size(c), 2U);
     EXPECT_EQ(again.terminate(), 0);
 }
 
