@@ -22,12 +22,14 @@
 #include <lidar/drivers/sim/stage.hpp>
 #include <mutex>
 #include <random>
+#include <span>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "emulation.hpp"
+#include "request.hpp"
 
 namespace {
 
@@ -35,6 +37,15 @@ using lidar::drivers::sim::MechanismFault;
 using lidar::drivers::sim::SimAxisSettings;
 using lidar::drivers::sim::SimStageMechanism;
 using lidar::tools::simstage::Emulation;
+using lidar::tools::simstage::Request;
+using lidar::tools::simstage::answer_request;
+using lidar::tools::simstage::decode_request;
+
+// request.hpp spells the exception codes out without libmodbus; they must be its own.
+static_assert(lidar::tools::simstage::kIllegalFunction == MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
+static_assert(lidar::tools::simstage::kIllegalDataAddress ==
+              MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
+static_assert(lidar::tools::simstage::kIllegalDataValue == MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
 
 constexpr const char* kUsage =
     R"(usage: lidar-sim-stage --preset NAME (--tcp HOST:PORT | --rtu DEVICE --baud N --parity N|E|O)
@@ -269,66 +280,24 @@ void serve(modbus_t* ctx, modbus_mapping_t* map, Emulation& emu, Faults& faults,
             modbus_reply_exception(ctx, query.data(), static_cast<unsigned>(code));
             continue;
         }
-        const std::uint8_t* pdu = query.data() + header;
-        const int function = pdu[0];
-        const auto address = static_cast<std::uint16_t>((pdu[1] << 8) | pdu[2]);
-        // The frame must hold what its header claims before any register is touched: a
-        // short frame, or a byte count that disagrees with the register count, is answered
-        // with exception 03 (illegal data value) and changes nothing. RTU frames end in a
-        // 2-byte CRC (header length 1); TCP frames do not (header length 7).
-        const int pdu_bytes = rc - header - (header == 1 ? 2 : 0);
-        int count = 1;
-        bool well_formed = pdu_bytes >= 5;
-        if (well_formed && (function == 0x03 || function == 0x04 || function == 0x10))
-            count = (pdu[3] << 8) | pdu[4];
-        if (well_formed && (function == 0x03 || function == 0x04))
-            well_formed = count >= 1 && count <= 125;
-        if (well_formed && function == 0x10)
-            well_formed =
-                count >= 1 && count <= 123 && pdu_bytes >= 6 + 2 * count && pdu[5] == 2 * count;
+        // Decoding and answering live in request.cpp, where the fuzz tests reach them.
+        const std::span<const std::uint8_t> frame(query.data(), static_cast<std::size_t>(rc));
+        const Request request = decode_request(frame, header);
         if (pace_baud > 0) {
             // A real serial line: the request and the answer take their time on the wire
             // (11 bits per character with parity or 2 stop bits, 10 without, plus the 3.5
             // character silence that ends each frame). A pseudo-terminal has no baud rate.
-            const int answer = function == 0x03 ? 5 + 2 * count : 8;
+            const int answer = request.function == 0x03 ? 5 + 2 * request.count : 8;
             const double chars = rc + answer + 7.0;
             std::this_thread::sleep_for(
                 std::chrono::duration<double>(chars * bits_per_char / pace_baud));
         }
-        if (!emu.supports_function(function)) {
-            modbus_reply_exception(ctx, query.data(), MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
+        if (auto exc = answer_request(request, frame, header, emu, map->tab_registers)) {
+            modbus_reply_exception(ctx, query.data(), static_cast<unsigned>(*exc));
             continue;
         }
-        if (!well_formed) {
-            modbus_reply_exception(ctx, query.data(), MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
-            continue;
-        }
-        if (address + count > 0xFFFF || !emu.valid(address, count)) {
-            modbus_reply_exception(ctx, query.data(), MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
-            continue;
-        }
-        if (function == 0x03) {
-            emu.refresh(map->tab_registers);
-            modbus_reply(ctx, query.data(), rc, map);
-        } else {
-            // Apply the write, let the emulation act on it, and answer: the normal echo, or an
-            // exception with the registers restored as they were.
-            std::vector<std::uint16_t> saved(map->tab_registers + address,
-                                             map->tab_registers + address + count);
-            if (function == 0x06) {
-                map->tab_registers[address] = static_cast<std::uint16_t>((pdu[3] << 8) | pdu[4]);
-            } else {
-                for (int k = 0; k < count; ++k)
-                    map->tab_registers[address + k] =
-                        static_cast<std::uint16_t>((pdu[6 + 2 * k] << 8) | pdu[7 + 2 * k]);
-            }
-            if (auto exc = emu.written(address, count, map->tab_registers)) {
-                std::copy(saved.begin(), saved.end(), map->tab_registers + address);
-                modbus_reply_exception(ctx, query.data(), static_cast<unsigned>(*exc));
-                continue;
-            }
-            if (modbus_reply(ctx, query.data(), rc, map) < 0) return;
-        }
+        // A failed answer means the client is gone; after a read, the next receive sees it.
+        if (modbus_reply(ctx, query.data(), rc, map) < 0 && request.function != 0x03) return;
     }
 }
 
