@@ -162,6 +162,10 @@ struct Instrument::Operation {
     model::TargetMode target = model::TargetMode::infinity;
     std::optional<double> target_q_um;
     bool started_train = false;
+    // Its measurements are complete and its record is being written: what would end it
+    // now (an inhibit, a disarm, a cancel, a fault) has nothing left to stop, and ending it
+    // would report as failed a record that is on disk. It ends when the write does.
+    bool saving = false;
 };
 
 Instrument::Instrument(const config::Config& config, asio::io_context& io, Emit emit,
@@ -256,7 +260,7 @@ Instrument::Instrument(const config::Config& config, asio::io_context& io, Emit 
             json::object p;
             p["inhibited"] = inhibited;
             this->emit("laser.inhibit", std::move(p));
-            if (inhibited && op_ && op_->kind != "set_target") {
+            if (inhibited && op_ && op_->kind != "set_target" && !op_->saving) {
                 op_->cancelled = true;
                 dev_->digitizer->cancel();
                 finish_operation(
@@ -437,7 +441,7 @@ void Instrument::latch_fault(const drivers::Error& error, const std::string& whe
         spdlog::error("fault latched: {}", fault_->message);
         emit("fault", error_json(*fault_));
     }
-    if (op_) {
+    if (op_ && !op_->saving) {
         op_->cancelled = true;
         finish_operation(rpc(proto::kFaultLatched, "fault: " + fault_->message));
     }
@@ -867,7 +871,7 @@ proto::Result<json::object> Instrument::laser_arm() {
 
 proto::Result<json::object> Instrument::laser_disarm() {
     dev_->trigger->disarm();
-    if (op_) {  // disarming always works; an operation that needs the laser ends now
+    if (op_ && !op_->saving) {  // disarming always works; an operation that fires ends now
         op_->cancelled = true;
         dev_->digitizer->cancel();
         finish_operation(rpc(proto::kSafetyInterlock, "laser disarmed during the " + op_->kind));
@@ -936,6 +940,13 @@ void Instrument::run_acquisition(
             // Copied before p is moved below (the order of the arguments' evaluation is
             // unspecified).
             auto profile = std::make_shared<const drivers::AcquiredProfile>(p.value());
+            if (op_ && op_->kind == "acquire") {
+                op_->saving = true;  // measured: only the file is left
+                if (op_->started_train) {
+                    dev_->trigger->stop();
+                    op_->started_train = false;
+                }
+            }
             auto write = [this, written, profile, meta] {
                 std::filesystem::create_directories(store_.dir() / "profiles");
                 *written = write_licel_file(store_.dir() / "profiles", *profile, meta).string();
@@ -1302,6 +1313,11 @@ void Instrument::move_target_for(double s0_um, model::TargetMode mode, std::opti
 // it (storage.written then says so).
 void Instrument::save_calibration_then_finish(const CalibrationRecord& rec, json::object result) {
     const std::uint64_t id = op_->id;
+    op_->saving = true;
+    if (op_->started_train) {
+        dev_->trigger->stop();
+        op_->started_train = false;
+    }
     // Retried as it is: the record goes into the store's history once (on the first
     // attempt that gets as far), then every attempt writes whatever that history holds
     // unsaved. No key: a later calibration must not supersede this write, which may not
@@ -1391,8 +1407,8 @@ proto::Result<json::object> Instrument::cancel(std::optional<std::int64_t> opera
         r["cancelled"] = moving;
         return r;
     }
-    if (operation && static_cast<std::uint64_t>(*operation) != op_->id) {
-        r["cancelled"] = false;
+    if ((operation && static_cast<std::uint64_t>(*operation) != op_->id) || op_->saving) {
+        r["cancelled"] = false;  // not that operation, or too late: its record is being saved
         return r;
     }
     op_->cancelled = true;

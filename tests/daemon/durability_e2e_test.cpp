@@ -79,6 +79,49 @@ TEST(Durability, ACalibrationReportedDoneSurvivesKillNine) {
     EXPECT_EQ(again.terminate(), 0);
 }
 
+// An inhibit, a cancel or a disarm that comes while a finished calibration's record is
+// being written stops nothing (the laser is already off) and does not report as failed a
+// record that lands on disk.
+TEST(Durability, ACalibrationBeingSavedIsNotFailedByALateInterlock) {
+    const auto dir = temp_dir("durable-saving");
+    Daemon d(dir);
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    prepare(c);
+    json::object slow;
+    slow["s"] = 2.0;  // every write waits 2 s: the window in which the record is saved
+    ASSERT_TRUE(sim_action(c, "set_disk_delay", slow));
+    const auto id = operation_of(c.call("focus.calibrate", small_calibration()));
+    // The scan is measured (the fit or the target move ran) and a write waits: the record's.
+    bool saving = false;
+    for (int i = 0; i < 3000 && !saving; ++i) {
+        const auto st = result(c.call("status.get"));
+        if (st.at("operation").is_null()) break;
+        const std::string step(st.at("operation").as_object().at("step").as_string());
+        saving = st.at("pending_writes").as_int64() >= 1 &&
+                 (step == "fitting" || step == "moving to the target");
+        if (!saving) std::this_thread::sleep_for(10ms);
+    }
+    ASSERT_TRUE(saving) << d.log();
+    json::object on;
+    on["value"] = true;
+    ASSERT_TRUE(sim_action(c, "set_inhibit", on));
+    json::object which;
+    which["operation"] = id;
+    EXPECT_FALSE(result(c.call("focus.cancel", which)).at("cancelled").as_bool());
+    const auto done = c.wait_note("operation.done", id, 30s);
+    ASSERT_TRUE(done) << d.log();
+    const auto& p = done->at("params").as_object();
+    ASSERT_TRUE(p.at("ok").as_bool()) << json::serialize(p);
+    EXPECT_TRUE(p.at("result").as_object().at("persisted").as_bool());
+    d.kill_now();
+    Daemon again(dir);
+    Client c2(again.socket());
+    ASSERT_TRUE(c2.connected()) << again.log();
+    EXPECT_EQ(history_size(c2), 1U);
+    EXPECT_EQ(again.terminate(), 0);
+}
+
 // A full disk (injected): the client hears of it in the result, a storage.error event and
 // status.get; nothing is dropped, and once there is space again every write lands.
 TEST(Durability, AFullDiskReachesTheClientAndNothingIsLost) {
