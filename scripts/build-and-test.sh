@@ -1,7 +1,19 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds the release preset and runs every test; ctest prints
-# the summary and the exit status is non-zero on any failure.
+# Installs what is missing, builds the release preset and runs every test, then builds the
+# asan preset (AddressSanitizer and UBSan, in build/asan) and runs its suite too. ctest
+# prints the summary of each; the exit status is non-zero if either suite has a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/build.sh
-ctest --preset release --parallel 2
+status=0
+ctest --preset release --parallel 2 || status=1
+
+cmake --preset asan >/dev/null
+cmake --build --preset asan
+# The asan run leaves out the focus estimator's acceptance (label "validation",
+# tests/CMakeLists.txt): seeded simulations through the model alone, which the release run
+# has just checked and which model_tests, tools_tests and the daemon tests already put
+# under the sanitizers. It takes about 11 minutes under ASan, longer than the rest of the
+# asan suite, and would push the whole script past its time budget on two cores.
+ctest --preset asan --parallel 2 --label-exclude validation || status=1
+exit "$status"
