@@ -38,6 +38,7 @@
 #include <thread>
 #include <vector>
 
+#include "../../tests/support/resident_memory.hpp"
 #include "connection.hpp"
 #include "errors.hpp"
 
@@ -140,19 +141,7 @@ class Daemon {
         ::waitpid(pid_, &status, 0);
         pid_ = -1;
     }
-    [[nodiscard]] long rss_kb() const {
-        std::ifstream in("/proc/" + std::to_string(pid_) + "/status");
-        std::string key;
-        while (in >> key) {
-            if (key == "VmRSS:") {
-                long kb = 0;
-                in >> kb;
-                return kb;
-            }
-            in.ignore(1 << 20, '\n');
-        }
-        return 0;
-    }
+    [[nodiscard]] long rss_kb() const { return lidar::testing::resident_kb(pid_); }
     [[nodiscard]] const std::string& socket() const { return socket_; }
     [[nodiscard]] fs::path state() const { return dir_ / "state"; }
 
@@ -275,7 +264,13 @@ class Soak {
         const auto& laser = st.at("laser").as_object();
         if (!st.at("fault").is_null()) {
             ++events_["routine: fault.clear"];
-            call("fault.clear", {});
+            if (!call("fault.clear", {}) && chance(0.3)) {
+                // What persists is a crashed digitizer: the operator plugs it back in.
+                ++events_["routine: digitizer reconnected"];
+                json::object none;
+                none["fault"] = "none";
+                sim("digitizer_fault", none);
+            }
         } else if (!st.at("operation").is_null() || z.at("moving").as_bool() ||
                    z.at("homing").as_bool()) {
             ++events_["routine: wait"];

@@ -24,6 +24,8 @@
 #include <thread>
 #include <vector>
 
+#include "../support/resident_memory.hpp"
+
 namespace lidar::e2e {
 
 namespace json = boost::json;
@@ -100,20 +102,8 @@ class Daemon {
     }
     const fs::path& dir() const { return dir_; }
     pid_t pid() const { return pid_; }
-    // The daemon's resident memory in kB (from /proc), 0 if unknown.
-    long rss_kb() const {
-        std::ifstream in("/proc/" + std::to_string(pid_) + "/status");
-        std::string key;
-        while (in >> key) {
-            if (key == "VmRSS:") {
-                long kb = 0;
-                in >> kb;
-                return kb;
-            }
-            in.ignore(1 << 20, '\n');
-        }
-        return 0;
-    }
+    // The daemon's resident memory in kB, 0 if unknown.
+    long rss_kb() const { return lidar::testing::resident_kb(pid_); }
 
   private:
     static bool accepts(const std::string& path) {
