@@ -57,7 +57,8 @@ std::size_t history_size(Client& c) {
 TEST(Durability, ACalibrationReportedDoneSurvivesKillNine) {
     const auto dir = temp_dir("durable-kill");
     {
-        Daemon d(dir);
+        // Profiles not recorded: the calibration record is the one write that waits.
+        Daemon d(dir, {"--set", "acquisition.record=false"});
         Client c(d.socket());
         ASSERT_TRUE(c.connected()) << d.log();
         prepare(c);
@@ -84,7 +85,7 @@ TEST(Durability, ACalibrationReportedDoneSurvivesKillNine) {
 // record that lands on disk.
 TEST(Durability, ACalibrationBeingSavedIsNotFailedByALateInterlock) {
     const auto dir = temp_dir("durable-saving");
-    Daemon d(dir);
+    Daemon d(dir, {"--set", "acquisition.record=false"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
