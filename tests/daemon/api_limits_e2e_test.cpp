@@ -30,6 +30,17 @@ std::vector<std::string> tcp_args(int port, std::vector<std::string> more = {}) 
     return a;
 }
 
+// How much the daemon may grow while it serves a client that does not read: a few queues
+// of 8 MiB and the buffers of the requests in flight. Under AddressSanitizer (the asan
+// preset builds these tests too) freed memory waits in a 256 MB quarantine before it is
+// reused, so resident memory grows by about that much whatever the daemon does; without
+// the bound the daemon grew by more than a gigabyte.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr long kMemorySlackKb = 320L * 1024L;
+#else
+constexpr long kMemorySlackKb = 64L * 1024L;
+#endif
+
 std::size_t count_of(const std::string& text, const std::string& what) {
     std::size_t n = 0;
     for (auto pos = text.find(what); pos != std::string::npos; pos = text.find(what, pos + 1)) ++n;
@@ -176,7 +187,7 @@ TEST(ApiLimits, ModelEfficiencyIsBoundedAndAClientThatDoesNotReadIsDropped) {
     }
     std::this_thread::sleep_for(1s);
     EXPECT_TRUE(dropped || greedy.closed_by_peer(5s)) << d.log();
-    EXPECT_LT(d.rss_kb() - rss_before, 64L * 1024L) << "kB grown";
+    EXPECT_LT(d.rss_kb() - rss_before, kMemorySlackKb) << "kB grown";
     EXPECT_TRUE(c.call("status.get").contains("result"));
     EXPECT_NE(d.log().find("dropped"), std::string::npos) << d.log();
     EXPECT_EQ(d.terminate(), 0);
