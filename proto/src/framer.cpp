@@ -23,7 +23,11 @@ std::optional<std::string_view> LineFramer::next_view() {
         const std::size_t newline = buffer_.find('\n', start_ + scan_);
         if (newline == std::string::npos) {
             scan_ = buffer_.size() - start_;
-            if (scan_ > max_line_bytes_) oversized_ = true;
+            // A CR at the end may be the first half of the CR LF that ends the line, and
+            // is then no part of it: a line of exactly the maximum must not be refused
+            // because a read ended between its CR and its LF.
+            const bool cr_last = buffer_.back() == '\r';
+            if (scan_ > max_line_bytes_ + (cr_last ? 1 : 0)) oversized_ = true;
             return std::nullopt;
         }
         std::size_t end = newline;

@@ -3,6 +3,7 @@
 
 #include <lidar/proto/framer.hpp>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lidar::proto {
@@ -74,6 +75,34 @@ TEST(Framer, LineOfExactlyTheMaximumIsAccepted) {
     EXPECT_FALSE(f.oversized()) << "8 bytes without newline yet: not over the maximum";
     f.append("\n");
     EXPECT_EQ(drain(f), std::vector<std::string>{"12345678"});
+}
+
+// Found by fuzzing (tests/fuzz/corpus/proto_message/regression-crlf-split): the lines of
+// a stream must not depend on where its reads end.
+TEST(Framer, LineOfExactlyTheMaximumIsAcceptedWhenItsCrAndLfArriveApart) {
+    LineFramer f(8);
+    f.append("12345678\r");
+    EXPECT_TRUE(drain(f).empty());
+    EXPECT_FALSE(f.oversized()) << "the CR may belong to the CR LF";
+    f.append("\n");
+    EXPECT_EQ(drain(f), std::vector<std::string>{"12345678"});
+
+    LineFramer g(8);
+    g.append("12345678\r");
+    g.append("x");
+    EXPECT_TRUE(drain(g).empty());
+    EXPECT_TRUE(g.oversized()) << "the CR was part of a 10-byte line";
+
+    // The fuzzer's input: "\r\r\n" is the 1-byte line "\r", in one read or in two.
+    LineFramer h(1);
+    std::vector<std::string> lines;
+    for (const std::string_view read : {std::string_view("\0", 1), std::string_view("\n\r\r"),
+                                        std::string_view("\n")}) {
+        h.append(read);
+        for (auto& l : drain(h)) lines.push_back(l);
+    }
+    EXPECT_EQ(lines, (std::vector<std::string>{std::string(1, '\0'), "\r"}));
+    EXPECT_FALSE(h.oversized());
 }
 
 TEST(Framer, OversizedWithoutNewline) {
