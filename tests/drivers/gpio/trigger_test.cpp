@@ -336,7 +336,12 @@ TEST(GpioTrigger, OutputWriteFailureEntersTheErrorStateAndRecovers) {
     EXPECT_NE(st.fault->message.find("gpiochip7"), std::string::npos) << st.fault->message;
     EXPECT_NE(st.fault->message.find("line 3"), std::string::npos) << st.fault->message;
 
-    ASSERT_TRUE(rig.queue.run_until([&] { return rig.log.count(Kind::fault) == 1U; }));
+    // The two events are posted one after the other (fault, then train_stopped): wait
+    // for both, not only the first.
+    ASSERT_TRUE(rig.queue.run_until([&] {
+        return rig.log.count(Kind::fault) >= 1U && rig.log.count(Kind::train_stopped) >= 1U;
+    }));
+    EXPECT_EQ(rig.log.count(Kind::fault), 1U);
     EXPECT_EQ(rig.log.error_of(Kind::fault).code, std::errc::io_error);
     EXPECT_EQ(rig.log.count(Kind::train_stopped), 1U);
 
