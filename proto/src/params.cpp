@@ -51,7 +51,9 @@ Result<std::int64_t> as_integer(const json::value& v, std::string_view name, std
     if (v.is_int64()) {
         i = v.get_int64();
     } else if (v.is_uint64()) {
-        if (v.get_uint64() > static_cast<std::uint64_t>(max)) {
+        // The parser keeps only numbers above INT64_MAX as uint64. A negative max must not
+        // be converted: as uint64 it would let them through, wrapped to negative values.
+        if (max < 0 || v.get_uint64() > static_cast<std::uint64_t>(max)) {
             return invalid_params(param(name) + " must be at most " + std::to_string(max));
         }
         i = static_cast<std::int64_t>(v.get_uint64());

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <boost/json.hpp>
+#include <cstdint>
 #include <lidar/proto/params.hpp>
+#include <limits>
 
 namespace lidar::proto {
 namespace {
@@ -45,6 +47,17 @@ TEST(Params, Integers) {
               "parameter 'neg' must be at least 1, got -1");
     EXPECT_EQ(error_of(get_integer(kParams, "axis", 1, 10)),
               "parameter 'axis' must be an integer, got string");
+}
+
+// Found while writing the range check of the proto_message fuzz target (its regression
+// input: tests/fuzz/corpus/proto_message/regression-uint64-negative-range): 2^64 - 1 came
+// back as -1 from a range [-10, -1].
+TEST(Params, NumbersBeyondInt64AreOutsideEveryRange) {
+    const json::value huge = json::parse(R"({"u":18446744073709551615,"v":9223372036854775808})");
+    EXPECT_EQ(error_of(get_integer(huge, "u", -10, -1)), "parameter 'u' must be at most -1");
+    EXPECT_EQ(error_of(get_integer(huge, "v", std::numeric_limits<std::int64_t>::min(), 0)), "parameter 'v' must be at most 0");
+    EXPECT_EQ(error_of(get_integer(huge, "u", 1, std::numeric_limits<std::int64_t>::max())),
+              "parameter 'u' must be at most 9223372036854775807");
 }
 
 TEST(Params, StringsChoicesBooleansArrays) {
