@@ -204,6 +204,13 @@ class Section {
         if (const toml::node* n = find(key)) {
             v = to_number(key, *n);
             if (!r.contains(v)) out_of_range(*n, key, num(v), r.text());
+        } else if (!r.contains(v)) {
+            // A range that follows other keys (window_max_m above window_min_m, |q| < f/2)
+            // can exclude the default: running with it would be a value the file could not
+            // give, and effective_toml would not read back.
+            fail_key(key, fmt::format("the default {} is out of range here; allowed range: {}; "
+                                      "set it",
+                                      num(v), r.text()));
         }
         out_->insert_or_assign(key, v);
         return v;

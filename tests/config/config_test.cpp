@@ -271,6 +271,26 @@ TEST(Errors, OutOfRangeGivesTheAllowedRange) {
     EXPECT_TRUE(contains(choice.message(), "\"gaussian\", \"top-hat\"")) << choice.what();
 }
 
+// Found by the config_text fuzz target (tests/fuzz/corpus/config_text/
+// regression-default-out-of-range): a default outside a range that follows other keys was
+// taken without a check, so the configuration ran with a window ending below its start, and
+// its effective_toml did not read back.
+TEST(Errors, ADefaultOutsideARangeThatFollowsOtherKeysNamesTheKey) {
+    const auto window = error_of(replace(default_text(), "[calibration]", "[calibration]\nwindow_min_m = 6000"));
+    EXPECT_EQ(window.key(), "calibration.window_max_m");
+    EXPECT_TRUE(contains(window.message(), "the default 5000 is out of range here")) << window.what();
+    EXPECT_TRUE(contains(window.message(), "(6000, 100000) m")) << window.what();
+
+    const auto focal =
+        error_of(replace(default_text(), "focal_length_m = 1.00", "focal_length_m = 100"));
+    EXPECT_EQ(focal.key(), "calibration.window_min_m");
+
+    const Config c = cfg::parse(replace(default_text(), "[calibration]",
+                                        "[calibration]\nwindow_min_m = 6000\nwindow_max_m = 8000"),
+                                "t.toml");
+    EXPECT_EQ(c.calibration.window_max_m, 8000.0);
+}
+
 TEST(Errors, SyntaxErrorGivesLineAndColumn) {
     const std::string text = replace(default_text(), "[fiber]", "[fiber");
     const auto e = error_of(text);
