@@ -276,9 +276,11 @@ TEST(Errors, OutOfRangeGivesTheAllowedRange) {
 // taken without a check, so the configuration ran with a window ending below its start, and
 // its effective_toml did not read back.
 TEST(Errors, ADefaultOutsideARangeThatFollowsOtherKeysNamesTheKey) {
-    const auto window = error_of(replace(default_text(), "[calibration]", "[calibration]\nwindow_min_m = 6000"));
+    const auto window =
+        error_of(replace(default_text(), "[calibration]", "[calibration]\nwindow_min_m = 6000"));
     EXPECT_EQ(window.key(), "calibration.window_max_m");
-    EXPECT_TRUE(contains(window.message(), "the default 5000 is out of range here")) << window.what();
+    EXPECT_TRUE(contains(window.message(), "the default 5000 is out of range here"))
+        << window.what();
     EXPECT_TRUE(contains(window.message(), "(6000, 100000) m")) << window.what();
 
     const auto focal =

@@ -96,8 +96,8 @@ TEST(Framer, LineOfExactlyTheMaximumIsAcceptedWhenItsCrAndLfArriveApart) {
     // The fuzzer's input: "\r\r\n" is the 1-byte line "\r", in one read or in two.
     LineFramer h(1);
     std::vector<std::string> lines;
-    for (const std::string_view read : {std::string_view("\0", 1), std::string_view("\n\r\r"),
-                                        std::string_view("\n")}) {
+    for (const std::string_view read :
+         {std::string_view("\0", 1), std::string_view("\n\r\r"), std::string_view("\n")}) {
         h.append(read);
         for (auto& l : drain(h)) lines.push_back(l);
     }

@@ -55,7 +55,8 @@ TEST(Params, Integers) {
 TEST(Params, NumbersBeyondInt64AreOutsideEveryRange) {
     const json::value huge = json::parse(R"({"u":18446744073709551615,"v":9223372036854775808})");
     EXPECT_EQ(error_of(get_integer(huge, "u", -10, -1)), "parameter 'u' must be at most -1");
-    EXPECT_EQ(error_of(get_integer(huge, "v", std::numeric_limits<std::int64_t>::min(), 0)), "parameter 'v' must be at most 0");
+    EXPECT_EQ(error_of(get_integer(huge, "v", std::numeric_limits<std::int64_t>::min(), 0)),
+              "parameter 'v' must be at most 0");
     EXPECT_EQ(error_of(get_integer(huge, "u", 1, std::numeric_limits<std::int64_t>::max())),
               "parameter 'u' must be at most 9223372036854775807");
 }

@@ -36,15 +36,14 @@ namespace {
 using lidar::drivers::sim::MechanismFault;
 using lidar::drivers::sim::SimAxisSettings;
 using lidar::drivers::sim::SimStageMechanism;
-using lidar::tools::simstage::Emulation;
-using lidar::tools::simstage::Request;
 using lidar::tools::simstage::answer_request;
 using lidar::tools::simstage::decode_request;
+using lidar::tools::simstage::Emulation;
+using lidar::tools::simstage::Request;
 
 // request.hpp spells the exception codes out without libmodbus; they must be its own.
 static_assert(lidar::tools::simstage::kIllegalFunction == MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
-static_assert(lidar::tools::simstage::kIllegalDataAddress ==
-              MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
+static_assert(lidar::tools::simstage::kIllegalDataAddress == MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
 static_assert(lidar::tools::simstage::kIllegalDataValue == MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
 
 constexpr const char* kUsage =

@@ -36,8 +36,8 @@ Request decode_request(std::span<const std::uint8_t> adu, int header_length) noe
     if (r.well_formed && (f == 0x03 || f == 0x04)) r.well_formed = r.count >= 1 && r.count <= 125;
     if (r.well_formed && f == 0x10) {
         const auto claimed = static_cast<std::size_t>(2 * r.count);
-        r.well_formed = r.count >= 1 && r.count <= 123 && pdu_bytes >= 6 + claimed &&
-                        pdu[5] == claimed;
+        r.well_formed =
+            r.count >= 1 && r.count <= 123 && pdu_bytes >= 6 + claimed && pdu[5] == claimed;
     }
     return r;
 }
