@@ -1,15 +1,21 @@
-// fuzz_smoke: runs every fuzz target (targets.hpp) on its seeds and on a fixed number of
-// deterministic mutations of them (bit flips, byte insertions and deletions, truncation,
-// duplication, splices between seeds). It runs in the normal test suite, so every build
-// exercises the parsers with hostile input; under the asan preset it also catches memory
-// errors. For open-ended fuzzing build with clang and LIDAR_BUILD_FUZZERS=ON (libFuzzer),
-// see tests/fuzz/CMakeLists.txt.
+// fuzz_smoke: runs every fuzz target (targets.hpp) on every file of its corpus
+// (tests/fuzz/corpus/<target>/, what libFuzzer found and the regression inputs of its
+// findings), on its built-in seeds and on a fixed number of deterministic mutations of
+// both (bit flips, byte insertions and deletions, truncation, duplication, splices). It
+// runs in the normal test suite, so every build replays the findings and exercises the
+// parsers with hostile input; under the asan preset it also catches memory errors. A
+// missing or empty corpus directory fails it, so that a lost corpus does not go unnoticed.
+// For open-ended fuzzing build with clang and LIDAR_BUILD_FUZZERS=ON (libFuzzer), see
+// tests/fuzz/CMakeLists.txt and docs/RELIABILITY.md.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <initializer_list>
 #include <iterator>
 #include <random>
 #include <sstream>
@@ -76,12 +82,92 @@ std::vector<std::string> licel_file_seeds() {
 }
 
 std::vector<std::string> licel_reply_seeds() {
-    return {"Shots 1234 Armed",
-            "Shots 40000 MemB",
-            "TRTYPE ADC Bits 16 PC Bits 8 FIFOLength 32768 binwidth 3.75 ID 12 HWCAP 0x3F",
-            "LSW",
-            "PHO",
-            "executed"};
+    return {"Shots 1234 Armed", "Shots 40000 MemB",
+            "TRTYPE ADC Bits 16 PC Bits 8 FIFOLength 32768 binwidth 3.75 ID 12 HWCAP 0x3F", "LSW",
+            "PHO", "executed", "SELECT 0 failed",
+            // Data words: LSW, MSW, PHM of 2 bins each (16-bit layout, PHM present).
+            std::string("\x03\x10\xff\xff\x00\x10\x34\xe1\x00\x01\x00\x00", 12)};
+}
+
+// lidar-sim-stage requests (targets.hpp: a mode byte, then length-prefixed frames). The
+// CRC of the RTU frames is left 0: libmodbus checked it before the decoding sees a frame.
+std::string modbus_input(int mode, std::initializer_list<std::vector<int>> frames) {
+    std::string s(1, static_cast<char>(mode));
+    for (const auto& f : frames) {
+        s += static_cast<char>(f.size());
+        for (int b : f) s += static_cast<char>(b);
+    }
+    return s;
+}
+
+std::vector<std::string> modbus_seeds() {
+    constexpr int rtu = 0, tcp = 4;
+    constexpr int oriental = 0, leadshine = 1, applied = 2;
+    const std::vector<int> mbap = {0x00, 0x01, 0x00, 0x00, 0x00, 0x06, 0x01};
+    auto with_mbap = [&](std::vector<int> pdu) {
+        std::vector<int> f = mbap;
+        f[5] = static_cast<int>(pdu.size()) + 1;
+        f.insert(f.end(), pdu.begin(), pdu.end());
+        return f;
+    };
+    // Oriental AZ direct data operation 0058h-0067h: operation type 1 (absolute) at 005Bh,
+    // position 1000 steps at 005Dh, trigger 1 at 0067h.
+    std::vector<int> words(16, 0);
+    words[3] = 1;
+    words[5] = 1000;
+    words[15] = 1;
+    std::vector<int> direct = {0x01, 0x10, 0x00, 0x58, 0x00, 0x10, 0x20};
+    for (int w : words) direct.insert(direct.end(), {w >> 8, w & 0xFF});
+    direct.insert(direct.end(), {0x00, 0x00});
+    return {
+        modbus_input(rtu | oriental, {{0x01, 0x03, 0x00, 0x7E, 0x00, 0x02, 0x00, 0x00}}),
+        modbus_input(rtu | oriental, {direct,
+                                      {0x01, 0x06, 0x00, 0x67, 0x00, 0x01, 0x00, 0x00},
+                                      {0x01, 0x06, 0x00, 0x7D, 0x00, 0x20, 0x00, 0x00},
+                                      {0x01, 0x03, 0x00, 0xCC, 0x00, 0x02, 0x00, 0x00}}),
+        modbus_input(
+            tcp | leadshine,
+            {with_mbap({0x10, 0x62, 0x00, 0x00, 0x03, 0x06, 0x00, 0x01, 0x00, 0x00, 0x03, 0xE8}),
+             with_mbap({0x06, 0x62, 0x07, 0x00, 0x10}), with_mbap({0x06, 0x60, 0x02, 0x00, 0x20}),
+             with_mbap({0x03, 0x10, 0x03, 0x00, 0x01})}),
+        modbus_input(
+            tcp | applied,
+            {with_mbap({0x10, 0x00, 0x1E, 0x00, 0x02, 0x04, 0x00, 0x00, 0x07, 0xD0}),
+             with_mbap({0x06, 0x00, 0x7C, 0x00, 0x67}), with_mbap({0x03, 0x00, 0x00, 0x00, 0x08}),
+             with_mbap({0x04, 0x00, 0x00, 0x00, 0x01}), with_mbap({0x03, 0xFF, 0xFF, 0x00, 0x7D})}),
+        modbus_input(rtu | applied,
+                     {{0x01, 0x10, 0x00, 0x7C, 0x00, 0x01, 0x04, 0x00, 0x9F}, {0x01, 0x03}}),
+    };
+}
+
+// Tic sessions (targets.hpp): settings byte, then the Tic's answers to connect() (stop,
+// control mode 0, energize, exit safe start) and to the calls chosen by the bytes between.
+std::vector<std::string> tic_seeds() {
+    std::string block(57, '\0');
+    block[0x00] = 10;                       // normal operation
+    block[0x01] = 0x01;                     // energized
+    block[0x35] = static_cast<char>(0x88);  // up time 5000 ms
+    block[0x36] = 0x13;
+    const std::string connect = std::string("\0\x01\0\0\0", 5);  // OUT, IN 1 byte: 0, OUT, OUT
+    const std::string read = std::string(1, '\0') + static_cast<char>(57) + block;
+    std::string moving = block;
+    moving[0x09] = 1;  // planning mode: target position
+    moving[0x0A] = 0x40;
+    const std::string read_moving = std::string(1, '\0') + static_cast<char>(57) + moving;
+    std::string target(8, '\0');
+    const double um = 125.5;
+    std::memcpy(target.data(), &um, sizeof um);
+    return {
+        std::string(1, '\0') + connect + read + read,
+        std::string(1, '\0') + connect + read + '\x04' + target + std::string(2, '\0') +
+            read_moving + read,
+        std::string(1, '\x08') + connect + read + '\x07' + std::string(2, '\0') + read + '\x06' +
+            std::string(1, '\0'),
+        std::string(1, '\x04') + connect + '\0' + '\xF6' + '\x09' + connect + read +
+            std::string(1, '\0') + std::string(1, static_cast<char>(20)) + block.substr(0, 20),
+        std::string("\0\0\x01\x03", 4),  // control mode 3: refused
+        block,
+    };
 }
 
 std::string mutate(const std::vector<std::string>& seeds, std::mt19937_64& rng) {
@@ -132,25 +218,72 @@ struct Target {
     int iterations;
 };
 
+// Every regular file of tests/fuzz/corpus/<name>/, in name order (a fixed run); empty
+// when the directory is missing or holds no file, which main() reports as a failure.
+std::vector<std::pair<std::string, std::string>> corpus(const char* name) {
+    std::vector<std::pair<std::string, std::string>> files;
+    const fs::path dir = fs::path(LIDAR_SOURCE_DIR) / "tests" / "fuzz" / "corpus" / name;
+    std::error_code ec;
+    if (!fs::is_directory(dir, ec)) return files;
+    for (const auto& e : fs::directory_iterator(dir))
+        if (e.is_regular_file())
+            files.emplace_back(e.path().filename().string(), read_file(e.path()));
+    std::sort(files.begin(), files.end());
+    return files;
+}
+
 }  // namespace
 
+// fuzz_smoke [SCALE]: SCALE times the usual number of mutations (fuzz_smoke 10: more).
+// fuzz_smoke --write-seeds DIR: writes the built-in seeds to DIR/<target>/, as the start
+// of a libFuzzer run next to the corpus (docs/RELIABILITY.md).
 int main(int argc, char** argv) {
-    const double scale = argc > 1 ? std::atof(argv[1]) : 1.0;  // more iterations: fuzz_smoke 10
+    const bool write_seeds = argc > 2 && std::strcmp(argv[1], "--write-seeds") == 0;
+    const double scale = argc > 1 && !write_seeds ? std::atof(argv[1]) : 1.0;
     const Target targets[] = {
         {"proto_message", lidar::fuzz::proto_message, proto_seeds, 200000},
         {"config_text", lidar::fuzz::config_text, config_seeds, 20000},
         {"licel_file", lidar::fuzz::licel_file, licel_file_seeds, 100000},
         {"licel_replies", lidar::fuzz::licel_replies, licel_reply_seeds, 200000},
+        {"modbus_request", lidar::fuzz::modbus_request, modbus_seeds, 100000},
+        {"tic_replies", lidar::fuzz::tic_replies, tic_seeds, 100000},
     };
+    if (write_seeds) {
+        for (const Target& t : targets) {
+            const fs::path dir = fs::path(argv[2]) / t.name;
+            fs::create_directories(dir);
+            int k = 0;
+            for (const auto& s : t.seeds())
+                std::ofstream(dir / ("seed-" + std::to_string(k++)), std::ios::binary) << s;
+        }
+        return 0;
+    }
     int failures = 0;
     for (const Target& t : targets) {
-        const auto seeds = t.seeds();
-        std::mt19937_64 rng(20261213);
         const auto start = std::chrono::steady_clock::now();
+        const auto files = corpus(t.name);
+        if (files.empty()) {
+            ++failures;
+            std::fprintf(stderr, "%s: no corpus in tests/fuzz/corpus/%s/\n", t.name, t.name);
+        }
+        auto seeds = t.seeds();
+        const std::size_t builtin = seeds.size();
+        std::mt19937_64 rng(20261213);
         const int n = static_cast<int>(t.iterations * scale);
         int i = 0;
         std::string input;
         try {
+            for (const auto& [file, bytes] : files) {
+                input = bytes;
+                try {
+                    t.run(reinterpret_cast<const std::uint8_t*>(input.data()), input.size());
+                } catch (const std::exception& e) {
+                    ++failures;
+                    std::fprintf(stderr, "%s: corpus file %s threw an undocumented exception: %s\n",
+                                 t.name, file.c_str(), e.what());
+                }
+                seeds.push_back(bytes);
+            }
             for (const auto& s : seeds)
                 t.run(reinterpret_cast<const std::uint8_t*>(s.data()), s.size());
             for (; i < n; ++i) {
@@ -168,7 +301,8 @@ int main(int argc, char** argv) {
         }
         const double s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        std::printf("%-14s %zu seeds, %d mutated inputs, %.2f s\n", t.name, seeds.size(), i, s);
+        std::printf("%-14s %zu corpus files, %zu seeds, %d mutated inputs, %.2f s\n", t.name,
+                    files.size(), builtin, i, s);
     }
     return failures == 0 ? 0 : 1;
 }
