@@ -18,7 +18,7 @@ list(TRANSFORM LIDAR_DRIVERS_BENCH_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/)
 add_executable(drivers_bench ${LIDAR_DRIVERS_BENCH_SOURCES})
 # Benchmarks start the simulator servers through the tests' process helper.
 target_include_directories(drivers_bench PRIVATE ${PROJECT_SOURCE_DIR}/drivers/src ${PROJECT_SOURCE_DIR}/tests/drivers)
-target_link_libraries(drivers_bench PRIVATE lidar::drivers benchmark::benchmark Boost::headers)
+target_link_libraries(drivers_bench PRIVATE lidar::drivers lidar::drivers_sim benchmark::benchmark Boost::headers)
 target_compile_definitions(drivers_bench PRIVATE LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}")
 lidar_set_warnings(drivers_bench)
 

@@ -3,7 +3,8 @@
 # command-line overrides, and the embedded default (config/default.toml).
 find_package(PkgConfig REQUIRED)
 # Debian's toml++ ships a compiled library (its pkg-config flags set TOML_HEADER_ONLY=0),
-# so the parser is not recompiled here; only src/config.cpp includes the header.
+# so the parser is not recompiled here; only src/section.cpp and src/config.cpp include the
+# header.
 pkg_check_modules(TOMLPLUSPLUS REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(fmt REQUIRED)
 
@@ -13,17 +14,27 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/default.toml LIDAR_DEFAULT_CONFIG_TEXT)
 configure_file(src/default_config.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/default_config.cpp @ONLY)
 
-add_library(lidar_config
-  src/config.cpp
+# lidar::config_section - the public config-section API (section.hpp) that every reader of
+# a TOML table uses, the daemon's and each driver's, and ConfigError.
+add_library(lidar_config_section
+  src/section.cpp
   src/error.cpp
   src/text_file.cpp
+)
+add_library(lidar::config_section ALIAS lidar_config_section)
+target_include_directories(lidar_config_section
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_compile_features(lidar_config_section PUBLIC cxx_std_20)
+target_link_libraries(lidar_config_section PRIVATE PkgConfig::TOMLPLUSPLUS fmt::fmt)
+lidar_set_warnings(lidar_config_section)
+
+add_library(lidar_config
+  src/config.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_config.cpp
 )
 add_library(lidar::config ALIAS lidar_config)
-target_include_directories(lidar_config
-  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_compile_features(lidar_config PUBLIC cxx_std_20)
 target_link_libraries(lidar_config
-  PUBLIC lidar::drivers lidar::model
+  PUBLIC lidar::config_section lidar::driver_registry lidar::model
   PRIVATE PkgConfig::TOMLPLUSPLUS fmt::fmt)
 lidar_set_warnings(lidar_config)

@@ -10,7 +10,12 @@ add_library(lidar_daemon_core STATIC
   src/persistence.cpp
   src/disk_writer.cpp
   src/time_text.cpp
+  src/devices.cpp
   src/instrument.cpp
+  src/instrument_stage.cpp
+  src/instrument_acquire.cpp
+  src/instrument_calibrate.cpp
+  src/instrument_monitor.cpp
   src/api_server.cpp
 )
 target_include_directories(lidar_daemon_core

@@ -109,9 +109,7 @@ class Daemon {
                                          "--state-dir",
                                          (dir / "state").string(),
                                          "--set",
-                                         "trigger.sim.time_scale=" + scale,
-                                         "--set",
-                                         "digitizer.sim.time_scale=" + scale,
+                                         "sim.time_scale=" + scale,
                                          "--set",
                                          "logging.level=warn"};
         pid_ = ::fork();

@@ -1,10 +1,11 @@
 // The configuration parser: TOML text -> toml++ document -> --set overrides -> typed Config.
-// This is the only translation unit of the project that includes toml++ (it is heavy).
+// With src/section.cpp, the only translation units of the project that include toml++.
 //
-// Reading is done by Section, a view of one TOML table that knows the keys asked of it:
-// every read registers its key (so an unknown key can be reported with the list of allowed
-// ones), checks the type and the range, and writes the value it settled on (the file's or
-// the default) into a mirror table, which becomes Config::effective_toml. After a section's
+// Reading is done by Section (lidar/config/section.hpp), a view of one TOML table that knows
+// the keys asked of it: every read registers its key (so an unknown key can be reported with
+// the list of allowed ones), checks the type and the range, and writes the value it settled
+// on (the file's or the default) into a mirror table, which becomes Config::effective_toml.
+// The drivers read their own tables through the same API (lidar/drivers/registry.hpp). After a section's
 // own checks the drivers' and the model's validation runs on the typed values; their
 // std::invalid_argument (model::ParameterError is one) becomes a ConfigError at the
 // section's header.
@@ -21,6 +22,9 @@
 #include <initializer_list>
 #include <lidar/config/config.hpp>
 #include <lidar/config/text_file.hpp>
+#include <span>
+
+#include "section_impl.hpp"
 #include <limits>
 #include <sstream>
 #include <unordered_map>
@@ -29,413 +33,6 @@
 namespace lidar::config {
 
 namespace {
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr const char* kOverrideFile = "--set";
-
-struct Origin {
-    std::string file;
-    int line = 0;
-    int column = 0;
-};
-
-std::string num(double v) {
-    return fmt::format("{}", v);
-}
-
-std::string type_name(const toml::node& n) {
-    switch (n.type()) {
-        case toml::node_type::table:
-            return "table";
-        case toml::node_type::array:
-            return "array";
-        case toml::node_type::string:
-            return "string";
-        case toml::node_type::integer:
-            return "integer";
-        case toml::node_type::floating_point:
-            return "floating-point number";
-        case toml::node_type::boolean:
-            return "boolean";
-        case toml::node_type::date:
-            return "date";
-        case toml::node_type::time:
-            return "time";
-        case toml::node_type::date_time:
-            return "date-time";
-        case toml::node_type::none:
-            break;
-    }
-    return "nothing";
-}
-
-std::string join(const std::vector<std::string>& items, const char* quote = "") {
-    std::string s;
-    for (const auto& i : items) {
-        if (!s.empty()) s += ", ";
-        s += quote + i + quote;
-    }
-    return s;
-}
-
-// Where nodes come from: the file, or one of the --set overrides (1-based position).
-class Context {
-  public:
-    explicit Context(std::string file) : file_(std::move(file)) {}
-
-    // Marks a node inserted by override `index`, and everything inside it.
-    void mark_override(const toml::node& n, int index) {
-        overrides_[&n] = index;
-        if (const auto* t = n.as_table()) {
-            for (auto&& [k, v] : *t) mark_override(v, index);
-        } else if (const auto* a = n.as_array()) {
-            for (const auto& e : *a) mark_override(e, index);
-        }
-    }
-
-    [[nodiscard]] Origin at(const toml::node& n) const {
-        if (auto it = overrides_.find(&n); it != overrides_.end())
-            return {kOverrideFile, 1, it->second};
-        const auto& s = n.source();
-        return {file_, static_cast<int>(s.begin.line), static_cast<int>(s.begin.column)};
-    }
-    [[nodiscard]] Origin at(const toml::key& k, const toml::node& n) const {
-        if (overrides_.count(&n) != 0 || k.source().begin.line == 0) return at(n);
-        return {file_, static_cast<int>(k.source().begin.line),
-                static_cast<int>(k.source().begin.column)};
-    }
-    [[nodiscard]] const std::string& file() const noexcept { return file_; }
-
-  private:
-    std::string file_;
-    std::unordered_map<const toml::node*, int> overrides_;
-};
-
-[[noreturn]] void fail(const Origin& o, const std::string& key, const std::string& message) {
-    throw ConfigError(o.file, o.line, o.column, key, message);
-}
-
-// An allowed interval of a number, with its unit, for checks and messages.
-struct Range {
-    double lo = -kInf;
-    double hi = kInf;
-    bool lo_open = false;
-    bool hi_open = false;
-    const char* unit = "";
-
-    [[nodiscard]] bool contains(double v) const noexcept {
-        return std::isfinite(v) && (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
-    }
-    [[nodiscard]] std::string text() const {
-        std::string s;
-        if (std::isfinite(lo) && std::isfinite(hi)) {
-            s = fmt::format("{}{}, {}{}", lo_open ? '(' : '[', num(lo), num(hi),
-                            hi_open ? ')' : ']');
-        } else if (std::isfinite(lo)) {
-            s = fmt::format("{} {}", lo_open ? ">" : ">=", num(lo));
-        } else if (std::isfinite(hi)) {
-            s = fmt::format("{} {}", hi_open ? "<" : "<=", num(hi));
-        } else {
-            s = "any finite number";
-        }
-        if (*unit != '\0') s += std::string(" ") + unit;
-        return s;
-    }
-};
-
-Range closed(double lo, double hi, const char* unit = "") {
-    return {lo, hi, false, false, unit};
-}
-Range above(double lo, double hi, const char* unit = "") {
-    return {lo, hi, true, false, unit};
-}
-Range open(double lo, double hi, const char* unit = "") {
-    return {lo, hi, true, true, unit};
-}
-
-template <class E>
-using Names = std::initializer_list<std::pair<std::string_view, E>>;
-
-// One TOML table being typed. `table` is null for a section absent from the document (every
-// key then takes its default).
-class Section {
-  public:
-    Section(const Context& ctx, const toml::table* table, std::string path, toml::table& out,
-            Origin where)
-        : ctx_(&ctx), table_(table), path_(std::move(path)), out_(&out), where_(std::move(where)) {}
-
-    [[nodiscard]] const std::string& path() const noexcept { return path_; }
-    [[nodiscard]] const Origin& where() const noexcept { return where_; }
-    [[nodiscard]] bool present() const noexcept { return table_ != nullptr; }
-    [[nodiscard]] std::string key_path(std::string_view key) const {
-        return path_.empty() ? std::string(key) : path_ + "." + std::string(key);
-    }
-
-    // Declares keys allowed without reading them yet.
-    void allow(std::initializer_list<std::string_view> keys) {
-        for (auto k : keys) know(k);
-    }
-    bool is_string(std::string_view key) {
-        const toml::node* n = find(key);
-        return n != nullptr && n->is_string();
-    }
-    // Replaces the value emitted for a key.
-    void emit(std::string_view key, std::string value) {
-        out_->insert_or_assign(key, std::move(value));
-    }
-    bool has(std::string_view key) {
-        know(key);
-        return table_ != nullptr && table_->contains(key);
-    }
-    // The key's value position, or the section's when the key is absent.
-    [[nodiscard]] Origin origin_of(std::string_view key) const {
-        const toml::node* n = table_ != nullptr ? table_->get(key) : nullptr;
-        return n != nullptr ? ctx_->at(*n) : where_;
-    }
-    [[noreturn]] void fail_key(std::string_view key, const std::string& message) const {
-        fail(origin_of(key), key_path(key), message);
-    }
-    [[noreturn]] void fail_section(const std::string& message) const {
-        fail(where_, path_, message);
-    }
-
-    double number(std::string_view key, double def, const Range& r) {
-        double v = def;
-        if (const toml::node* n = find(key)) {
-            v = to_number(key, *n);
-            if (!r.contains(v)) out_of_range(*n, key, num(v), r.text());
-        } else if (!r.contains(v)) {
-            // A range that follows other keys (window_max_m above window_min_m, |q| < f/2)
-            // can exclude the default: running with it would be a value the file could not
-            // give, and effective_toml would not read back.
-            fail_key(key, fmt::format("the default {} is out of range here; allowed range: {}; "
-                                      "set it",
-                                      num(v), r.text()));
-        }
-        out_->insert_or_assign(key, v);
-        return v;
-    }
-
-    std::int64_t integer(std::string_view key, std::int64_t def, std::int64_t lo, std::int64_t hi,
-                         const char* unit = "") {
-        std::int64_t v = def;
-        if (const toml::node* n = find(key)) {
-            const auto* i = n->as_integer();
-            if (i == nullptr) wrong_type(*n, key, "an integer");
-            v = i->get();
-            if (v < lo || v > hi) {
-                std::string allowed = fmt::format("[{}, {}]", lo, hi);
-                if (*unit != '\0') allowed += std::string(" ") + unit;
-                out_of_range(*n, key, std::to_string(v), allowed);
-            }
-        }
-        out_->insert_or_assign(key, v);
-        return v;
-    }
-
-    template <class T>
-    T integer_as(std::string_view key, T def, std::int64_t lo, std::int64_t hi,
-                 const char* unit = "") {
-        return static_cast<T>(integer(key, static_cast<std::int64_t>(def), lo, hi, unit));
-    }
-
-    std::chrono::milliseconds millis(std::string_view key, std::chrono::milliseconds def,
-                                     std::int64_t lo, std::int64_t hi) {
-        return std::chrono::milliseconds(integer(key, def.count(), lo, hi, "ms"));
-    }
-
-    // +1 or -1.
-    int sign(std::string_view key, int def) {
-        const auto v = integer(key, def, -1, 1);
-        if (v == 0) fail_key(key, "value 0 is not allowed; allowed values: 1, -1");
-        return static_cast<int>(v);
-    }
-
-    bool flag(std::string_view key, bool def) {
-        bool v = def;
-        if (const toml::node* n = find(key)) {
-            const auto* b = n->as_boolean();
-            if (b == nullptr) wrong_type(*n, key, "a boolean (true or false)");
-            v = b->get();
-        }
-        out_->insert_or_assign(key, v);
-        return v;
-    }
-
-    std::string text(std::string_view key, std::string def) {
-        std::string v = std::move(def);
-        if (const toml::node* n = find(key)) {
-            const auto* s = n->as_string();
-            if (s == nullptr) wrong_type(*n, key, "a string");
-            v = s->get();
-        }
-        out_->insert_or_assign(key, v);
-        return v;
-    }
-
-    // One of `names`; required when `def` is empty.
-    template <class E>
-    E choice(std::string_view key, std::optional<E> def, Names<E> names) {
-        std::vector<std::string> allowed;
-        for (const auto& [name, value] : names) allowed.emplace_back(name);
-        std::optional<E> v = def;
-        if (const toml::node* n = find(key)) {
-            const auto* s = n->as_string();
-            if (s == nullptr) wrong_type(*n, key, "a string");
-            v.reset();
-            for (const auto& [name, value] : names) {
-                if (name == s->get()) v = value;
-            }
-            if (!v) {
-                fail(ctx_->at(*n), key_path(key),
-                     fmt::format("value \"{}\" is not allowed; allowed values: {}", s->get(),
-                                 join(allowed, "\"")));
-            }
-        } else if (!v) {
-            fail(where_, key_path(key),
-                 fmt::format("required key is missing; allowed values: {}", join(allowed, "\"")));
-        }
-        for (const auto& [name, value] : names) {
-            if (value == *v) {
-                out_->insert_or_assign(key, std::string(name));
-                break;
-            }
-        }
-        return *v;
-    }
-
-    std::vector<double> numbers(std::string_view key, const Range& r) {
-        std::vector<double> v;
-        toml::array out;
-        if (const toml::node* n = find(key)) {
-            const auto* a = n->as_array();
-            if (a == nullptr) wrong_type(*n, key, "an array of numbers");
-            for (std::size_t i = 0; i < a->size(); ++i) {
-                const toml::node& e = *a->get(i);
-                const std::string element = fmt::format("{}[{}]", key, i);
-                const double x = to_number(element, e);
-                if (!r.contains(x)) out_of_range(e, element, num(x), r.text());
-                v.push_back(x);
-                out.push_back(x);
-            }
-        }
-        out_->insert_or_assign(key, std::move(out));
-        return v;
-    }
-
-    std::vector<std::uint16_t> u16s(std::string_view key, std::vector<std::uint16_t> def,
-                                    std::int64_t lo) {
-        std::vector<std::uint16_t> v = std::move(def);
-        if (const toml::node* n = find(key)) {
-            const auto* a = n->as_array();
-            if (a == nullptr) wrong_type(*n, key, "an array of integers");
-            v.clear();
-            for (std::size_t i = 0; i < a->size(); ++i) {
-                const toml::node& e = *a->get(i);
-                const std::string element = fmt::format("{}[{}]", key, i);
-                const auto* x = e.as_integer();
-                if (x == nullptr) wrong_type(e, element, "an integer");
-                if (x->get() < lo || x->get() > 0xFFFF)
-                    out_of_range(e, element, std::to_string(x->get()),
-                                 fmt::format("[{}, 65535]", lo));
-                v.push_back(static_cast<std::uint16_t>(x->get()));
-            }
-        }
-        toml::array out;
-        for (const auto x : v) out.push_back(static_cast<std::int64_t>(x));
-        out_->insert_or_assign(key, std::move(out));
-        return v;
-    }
-
-    // A subtable (absent: an empty section of defaults).
-    Section sub(std::string_view key) {
-        const toml::table* t = nullptr;
-        Origin w = where_;
-        if (const toml::node* n = find(key)) {
-            t = n->as_table();
-            if (t == nullptr) wrong_type(*n, key, "a table");
-            const Origin o = ctx_->at(*n);
-            if (o.line > 0) w = o;  // implicit tables ([a.b] defines a) have no position
-        }
-        auto [it, inserted] = out_->insert_or_assign(key, toml::table{});
-        (void)inserted;
-        return Section(*ctx_, t, key_path(key), *it->second.as_table(), w);
-    }
-
-    // The tables of an array of tables ([[key]]), named "<path>.<key>.<index>".
-    std::vector<Section> tables(std::string_view key) {
-        std::vector<Section> result;
-        const toml::node* n = find(key);
-        if (n == nullptr) return result;
-        const auto* a = n->as_array();
-        if (a == nullptr)
-            wrong_type(*n, key, fmt::format("an array of tables ([[{}]])", key_path(key)));
-        auto [it, inserted] = out_->insert_or_assign(key, toml::array{});
-        (void)inserted;
-        toml::array& out = *it->second.as_array();
-        for (std::size_t i = 0; i < a->size(); ++i) {
-            const toml::node& e = *a->get(i);
-            const std::string name = fmt::format("{}.{}", key, i);
-            const auto* t = e.as_table();
-            if (t == nullptr) wrong_type(e, name, "a table");
-            out.push_back(toml::table{});
-            result.emplace_back(*ctx_, t, key_path(name), *out.back().as_table(), ctx_->at(e));
-        }
-        return result;
-    }
-
-    // Unknown keys are errors that list the allowed ones.
-    void finish() const {
-        if (table_ == nullptr) return;
-        for (auto&& [k, v] : *table_) {
-            if (std::find(known_.begin(), known_.end(), k.str()) != known_.end()) continue;
-            const std::string where = path_.empty() ? "at the top level" : "in [" + path_ + "]";
-            fail(ctx_->at(k, v), key_path(k.str()),
-                 fmt::format("unknown key; the keys allowed {} are: {}", where, join(known_)));
-        }
-    }
-
-    // Runs a driver's or the model's validation; its std::invalid_argument becomes a
-    // ConfigError at this section.
-    template <class F>
-    auto checked(F&& fn) const -> decltype(fn()) {
-        try {
-            return fn();
-        } catch (const std::invalid_argument& e) {
-            fail_section(e.what());
-        }
-    }
-
-  private:
-    void know(std::string_view key) {
-        if (std::find(known_.begin(), known_.end(), key) == known_.end()) known_.emplace_back(key);
-    }
-    const toml::node* find(std::string_view key) {
-        know(key);
-        return table_ != nullptr ? table_->get(key) : nullptr;
-    }
-    double to_number(std::string_view key, const toml::node& n) const {
-        if (const auto* i = n.as_integer()) return static_cast<double>(i->get());
-        if (const auto* f = n.as_floating_point()) return f->get();
-        wrong_type(n, key, "a number");
-    }
-    [[noreturn]] void wrong_type(const toml::node& n, std::string_view key,
-                                 const std::string& expected) const {
-        fail(ctx_->at(n), key_path(key), "expected " + expected + ", got " + type_name(n));
-    }
-    [[noreturn]] void out_of_range(const toml::node& n, std::string_view key,
-                                   const std::string& value, const std::string& allowed) const {
-        fail(ctx_->at(n), key_path(key),
-             fmt::format("value {} is out of range; allowed range: {}", value, allowed));
-    }
-
-    const Context* ctx_;
-    const toml::table* table_;
-    std::string path_;
-    toml::table* out_;
-    Origin where_;
-    std::vector<std::string> known_;
-};
 
 // ------------------------------------------------------------------------------------------
 // --set overrides
@@ -551,127 +148,47 @@ void read_motion(Section& s, drivers::AxisMotionSettings& m) {
     m.reconnect_max = s.millis("reconnect_max_ms", d.reconnect_max, 1, 3'600'000);
 }
 
-void read_sim_axis(Section s, AxisConfig& a) {
-    const drivers::sim::SimAxisSettings d;
-    auto& m = a.sim;
-    m.velocity_um_s = s.number("velocity_um_s", d.velocity_um_s, above(0, 1e6, "um/s"));
-    m.home_velocity_um_s =
-        s.number("home_velocity_um_s", d.home_velocity_um_s, above(0, 1e6, "um/s"));
-    m.accel_um_s2 = s.number("accel_um_s2", d.accel_um_s2, above(0, 1e9, "um/s^2"));
-    m.steps_per_um = s.number("steps_per_um", d.steps_per_um, above(0, 1e6, "steps/um"));
-    m.backlash_um = s.number("backlash_um", d.backlash_um, closed(0, 1e4, "um"));
-    m.travel_min_um = s.number("travel_min_um", d.travel_min_um, closed(-1e6, 1e6, "um"));
-    m.travel_max_um = s.number("travel_max_um", d.travel_max_um, closed(-1e6, 1e6, "um"));
-    m.home_switch_um = s.number("home_switch_um", d.home_switch_um, closed(-1e6, 1e6, "um"));
-    m.home_offset_um = s.number("home_offset_um", d.home_offset_um, closed(-1e6, 1e6, "um"));
-    m.start_position_um =
-        s.number("start_position_um", d.start_position_um, closed(-1e6, 1e6, "um"));
-    m.noise_um = s.number("noise_um", d.noise_um, closed(0, 1e3, "um"));
-    m.in_position_um = s.number("in_position_um", d.in_position_um, above(0, 1e3, "um"));
-    m.seed =
-        s.integer_as<std::uint64_t>("seed", d.seed, 0, std::numeric_limits<std::int64_t>::max());
-    const drivers::sim::SimAxisControllerSettings l;
-    a.sim_link.name = "sim " + std::string(drivers::to_string(a.motion.axis));
-    a.sim_link.response_time = s.millis("response_time_ms", l.response_time, 0, 10'000);
-    a.sim_link.timeout = s.millis("timeout_ms", l.timeout, 0, 60'000);
-    a.sim_link.can_home = s.flag("can_home", l.can_home);
-    a.sim_link.can_set_position = s.flag("can_set_position", l.can_set_position);
-    s.finish();
-    s.checked([&] { m.validate(); });
+// The driver of one device: `driver` names one of the registry's entries (required), and
+// that entry reads its own table (e.g. [stage.axis.modbus]). The selected driver's table is
+// read even when absent (its defaults apply); the others only when present, so that a file
+// may keep the settings of another driver at hand, and they are checked all the same.
+// `before_tables` runs between the choice and the tables (the caller's own keys, finish()).
+template <class Configured, class Entry, class F>
+DriverChoice<Configured> read_driver(Section& s, std::span<const Entry* const> entries,
+                                     const drivers::ReadContext& ctx, F&& before_tables) {
+    std::vector<std::string_view> names;
+    for (const Entry* e : entries) {
+        names.push_back(e->name);
+        s.allow({e->table});
+    }
+    const std::size_t chosen = s.choice_index("driver", std::nullopt, names);
+    before_tables();
+    DriverChoice<Configured> d;
+    d.name = std::string(entries[chosen]->name);
+    d.backend = std::string(entries[chosen]->backend);
+    for (std::size_t i = 0; i < entries.size(); ++i) {
+        const Entry& e = *entries[i];
+        if (i != chosen && !s.has(e.table)) continue;
+        Section table = s.sub(e.table);
+        auto settings = e.read(table, ctx);
+        if (i == chosen) d.settings = std::move(settings);
+    }
+    return d;
 }
 
-void read_modbus(Section s, AxisConfig& a) {
-    namespace mb = drivers::modbus;
-    const std::vector<std::string> names = mb::preset_names();
-    // The preset is required: it is the register map.
-    std::string preset;
-    if (!s.has("preset")) {
-        fail(s.where(), s.key_path("preset"),
-             "required key is missing; allowed values: " + join(names, "\""));
-    }
-    preset = s.text("preset", "");
-    auto map = mb::preset(preset);
-    if (!map) {
-        s.fail_key("preset", fmt::format("value \"{}\" is not allowed; allowed values: {}", preset,
-                                         join(names, "\"")));
-    }
-    auto& st = a.modbus;
-    st.name = std::string(drivers::to_string(a.motion.axis));
-    const auto kind = s.choice<mb::Link::Kind>(
-        "kind", mb::Link::Kind::tcp, {{"rtu", mb::Link::Kind::rtu}, {"tcp", mb::Link::Kind::tcp}});
-    mb::Link l = mb::default_link(preset, kind);
-    l.device = s.text("device", l.device);
-    l.baud = s.integer_as<int>("baud", l.baud, 1, 10'000'000, "bit/s");
-    l.parity = s.choice<char>("parity", l.parity, {{"N", 'N'}, {"E", 'E'}, {"O", 'O'}});
-    l.data_bits = s.integer_as<int>("data_bits", l.data_bits, 5, 8);
-    l.stop_bits = s.integer_as<int>("stop_bits", l.stop_bits, 1, 2);
-    l.host = s.text("host", l.host);
-    l.port = s.integer_as<int>("port", l.port, 1, 65535);
-    l.unit_id = s.integer_as<int>("unit_id", l.unit_id, 0, 255);
-    l.response_timeout = s.millis("response_timeout_ms", l.response_timeout, 1, 10'000);
-    l.retries = s.integer_as<int>("retries", l.retries, 0, 10);
-    st.link = l;
-    st.failures_before_disconnect =
-        s.integer_as<int>("failures_before_disconnect", st.failures_before_disconnect, 1, 100);
-    // Register-map fields that can be overridden simply (addresses as in the manual).
-    st.map = *map;
-    auto& m = st.map;
-    m.steps_per_um = s.number("steps_per_um", m.steps_per_um, above(0, 1e9, "steps/um"));
-    m.address_base = s.integer_as<std::uint32_t>("address_base", m.address_base, 0, 1'000'000);
-    m.word_order = s.choice<mb::WordOrder>(
-        "word_order", m.word_order,
-        {{"high-first", mb::WordOrder::high_first}, {"low-first", mb::WordOrder::low_first}});
-    m.position_address =
-        s.integer_as<std::uint32_t>("position_address", m.position_address, 0, 1'000'000);
-    m.position_input_registers = s.flag("position_input_registers", m.position_input_registers);
-    m.status_address =
-        s.integer_as<std::uint32_t>("status_address", m.status_address, 0, 1'000'000);
-    if (s.has("alarm_code_address")) {
-        m.alarm_code_address = s.integer_as<std::uint32_t>(
-            "alarm_code_address", m.alarm_code_address.value_or(0), 0, 1'000'000);
-    }
-    m.single_write_function =
-        s.integer_as<int>("single_write_function", m.single_write_function, 1, 127);
-    s.finish();
-    s.checked([&] { st.validate(); });
-}
-
-void read_tic(Section s, AxisConfig& a) {
-    auto& t = a.tic;
-    t.serial_number = s.text("serial_number", t.serial_number);
-    t.product_ids = s.u16s("product_ids", t.product_ids, 1);
-    t.steps_per_um = s.number("steps_per_um", t.steps_per_um, closed(0, 1e6, "microsteps/um"));
-    t.command_timeout = s.millis("command_timeout_ms", t.command_timeout, 0, 60'000);
-    t.control_transfer_timeout =
-        s.millis("control_transfer_timeout_ms", t.control_transfer_timeout, 1, 10'000);
-    t.homing_direction =
-        s.choice<drivers::TicHomingDirection>("homing_direction", t.homing_direction,
-                                              {{"reverse", drivers::TicHomingDirection::reverse},
-                                               {"forward", drivers::TicHomingDirection::forward}});
-    s.finish();
-    s.checked([&] { t.validate(); });
-}
-
-AxisConfig read_axis(Section& s) {
+AxisConfig read_axis(Section& s, const model::SignalScene& scene) {
     AxisConfig a;
-    s.allow({"sim", "modbus", "tic"});
     a.motion.axis = s.choice<drivers::Axis>("axis", std::nullopt, kAxes);
-    a.driver = s.choice<StageDriver>("driver", std::nullopt,
-                                     {{"sim", StageDriver::sim},
-                                      {"modbus", StageDriver::modbus},
-                                      {"tic-usb", StageDriver::tic_usb}});
-    read_motion(s, a.motion);
-    s.finish();
-    s.checked([&] { a.motion.validate(); });
-    // The selected driver's table is read even when absent (its defaults apply); the others
-    // only when present, so a file may keep settings of another driver at hand.
-    if (a.driver == StageDriver::sim || s.has("sim")) read_sim_axis(s.sub("sim"), a);
-    if (a.driver == StageDriver::modbus || s.has("modbus")) read_modbus(s.sub("modbus"), a);
-    if (a.driver == StageDriver::tic_usb || s.has("tic")) read_tic(s.sub("tic"), a);
+    const drivers::ReadContext ctx{&scene, a.motion.axis};
+    a.driver = read_driver<drivers::AxisDriverConfig>(s, drivers::stage_drivers(), ctx, [&] {
+        read_motion(s, a.motion);
+        s.finish();
+        s.checked([&] { a.motion.validate(); });
+    });
     return a;
 }
 
-StageConfig read_stage(Section& top) {
+StageConfig read_stage(Section& top, const model::SignalScene& scene) {
     const bool present = top.has("stage");
     Section s = top.sub("stage");
     std::vector<Section> tables = s.tables("axis");
@@ -679,7 +196,7 @@ StageConfig read_stage(Section& top) {
     StageConfig stage;
     std::vector<std::string> seen(3);
     for (auto& t : tables) {
-        AxisConfig a = read_axis(t);
+        AxisConfig a = read_axis(t, scene);
         auto& first = seen[static_cast<std::size_t>(a.motion.axis)];
         if (!first.empty()) {
             t.fail_key("axis", fmt::format("duplicate axis {} (already configured by {})",
@@ -703,35 +220,8 @@ StageConfig read_stage(Section& top) {
 TriggerConfig read_trigger(Section& top) {
     Section s = top.sub("trigger");
     TriggerConfig t;
-    s.allow({"gpio", "sim"});
-    t.driver = s.choice<TriggerDriver>(
-        "driver", std::nullopt, {{"sim", TriggerDriver::sim}, {"gpiod", TriggerDriver::gpiod}});
-    s.finish();
-    if (t.driver == TriggerDriver::gpiod || s.has("gpio")) {
-        Section g = s.sub("gpio");
-        auto& x = t.gpio;
-        const Names<drivers::GpioActiveLevel> levels = {{"high", drivers::GpioActiveLevel::high},
-                                                        {"low", drivers::GpioActiveLevel::low}};
-        x.chip = g.text("chip", x.chip);
-        x.trigger_line = g.integer_as<unsigned>("trigger_line", x.trigger_line, 0, 4095);
-        x.trigger_active = g.choice("trigger_active", std::optional(x.trigger_active), levels);
-        x.pulse_width_s = g.number("pulse_width_s", x.pulse_width_s, closed(1e-9, 1, "s"));
-        x.max_rate_hz = g.number("max_rate_hz", x.max_rate_hz, above(0, 1e5, "Hz"));
-        x.inhibit_line = g.integer_as<unsigned>("inhibit_line", x.inhibit_line, 0, 4095);
-        x.inhibit_active = g.choice("inhibit_active", std::optional(x.inhibit_active), levels);
-        x.consumer = g.text("consumer", x.consumer);
-        g.finish();
-        g.checked([&] { x.validate(); });
-    }
-    if (t.driver == TriggerDriver::sim || s.has("sim")) {
-        Section g = s.sub("sim");
-        auto& x = t.sim;
-        x.pulse_width_s = g.number("pulse_width_s", x.pulse_width_s, closed(1e-9, 1, "s"));
-        x.max_rate_hz = g.number("max_rate_hz", x.max_rate_hz, above(0, 1e5, "Hz"));
-        x.time_scale = g.number("time_scale", x.time_scale, closed(1e-3, 1e4));
-        g.finish();
-        g.checked([&] { x.validate(); });
-    }
+    t.driver = read_driver<drivers::TriggerDriverConfig>(s, drivers::trigger_drivers(), {},
+                                                         [&] { s.finish(); });
     return t;
 }
 
@@ -959,69 +449,29 @@ ApiConfig read_api(Section& top) {
     return a;
 }
 
-drivers::sim::DigitizerTruth read_truth(Section& top) {
-    Section sim = top.sub("sim");
-    Section s = sim.sub("truth");
-    sim.finish();
-    drivers::sim::DigitizerTruth t;
-    t.s0_um = s.number("s0_um", t.s0_um, closed(-1e6, 1e6, "um"));
-    t.sign = s.sign("sign", t.sign);
-    t.fiber_dx_m = s.number("fiber_dx_m", t.fiber_dx_m, closed(-1, 1, "m"));
-    t.fiber_dy_m = s.number("fiber_dy_m", t.fiber_dy_m, closed(-1, 1, "m"));
-    t.tilt_x_rad = s.number("tilt_x_rad", t.tilt_x_rad, closed(-0.1, 0.1, "rad"));
-    t.tilt_y_rad = s.number("tilt_y_rad", t.tilt_y_rad, closed(-0.1, 0.1, "rad"));
-    s.finish();
-    return t;
-}
-
-DigitizerConfig read_digitizer(Section& top, const model::SignalScene& scene,
-                               const drivers::sim::DigitizerTruth& truth) {
+DigitizerConfig read_digitizer(Section& top, const model::SignalScene& scene) {
     Section s = top.sub("digitizer");
     DigitizerConfig d;
-    s.allow({"licel", "sim"});
-    d.driver = s.choice<DigitizerDriver>(
-        "driver", std::nullopt, {{"sim", DigitizerDriver::sim}, {"licel", DigitizerDriver::licel}});
-    s.finish();
-    if (d.driver == DigitizerDriver::licel || s.has("licel")) {
-        Section l = s.sub("licel");
-        auto& x = d.licel;
-        x.host = l.text("host", x.host);
-        x.port = l.integer_as<std::uint16_t>("port", x.port, 1, 65535);
-        x.recorder = l.integer_as<unsigned>("recorder", x.recorder, 0, 15);
-        x.input_range_mv = l.number("input_range_mv", x.input_range_mv, above(0, 1e4, "mV"));
-        x.adc_bits = l.integer_as<unsigned>("adc_bits", x.adc_bits, 0, 24);
-        x.analog = l.flag("analog", x.analog);
-        x.photon_counting = l.flag("photon_counting", x.photon_counting);
-        x.memory = l.choice<char>("memory", x.memory, {{"A", 'A'}, {"B", 'B'}});
-        x.connect_timeout = l.millis("connect_timeout_ms", x.connect_timeout, 1, 600'000);
-        x.read_timeout = l.millis("read_timeout_ms", x.read_timeout, 1, 600'000);
-        x.poll_period = l.millis("poll_ms", x.poll_period, 1, 60'000);
-        l.finish();
-        // The range gates and the wavelength come from [sampling] and [laser].
-        const auto& g = scene.sampling();
-        x.bins = static_cast<std::uint32_t>(g.bins());
-        x.bin_width_m = g.bin_width_m();
-        x.first_bin_range_m = g.first_bin_range_m();
-        x.wavelength_nm = scene.laser().wavelength_m() * 1e9;
-        l.checked([&] { x.validate(); });
-    }
-    Section m = s.sub("sim");
-    auto& x = d.sim;
-    x.seed =
-        m.integer_as<std::uint64_t>("seed", x.seed, 0, std::numeric_limits<std::int64_t>::max());
-    x.time_scale = m.number("time_scale", x.time_scale, closed(0, 1e4));
-    m.finish();
-    x.scene = scene;
-    x.truth = truth;
-    m.checked([&] { x.validate(); });
+    d.driver = read_driver<drivers::DigitizerDriverConfig>(s, drivers::digitizer_drivers(),
+                                                           {&scene}, [&] { s.finish(); });
     return d;
+}
+
+// Every back-end's top-level section, whether or not a driver uses it (its defaults then).
+std::vector<BackendChoice> read_backends(Section& top, const model::SignalScene& scene) {
+    std::vector<BackendChoice> result;
+    for (const drivers::BackendEntry* e : drivers::backends()) {
+        Section s = top.sub(e->table);
+        result.push_back({std::string(e->name), e->read(s, {&scene})});
+    }
+    return result;
 }
 
 Config build(const toml::table& root, const Context& ctx) {
     Config c;
     c.source = ctx.file();
     toml::table out;
-    Section top(ctx, &root, "", out, Origin{ctx.file(), 0, 0});
+    Section top = make_section(ctx, &root, "", out, Origin{ctx.file(), 0, 0});
     top.allow({"receiver", "fiber", "beam", "laser", "sampling", "detector", "sky", "atmosphere",
                "stage", "trigger", "digitizer", "acquisition", "calibration", "monitor", "api",
                "service", "logging", "sim"});
@@ -1082,9 +532,7 @@ Config build(const toml::table& root, const Context& ctx) {
     const model::Atmosphere atmosphere = read_atmosphere(top, wl_nm * 1e-9);
 
     c.trigger = read_trigger(top);
-    const double max_rate = c.trigger.driver == TriggerDriver::sim ? c.trigger.sim.max_rate_hz
-                                                                   : c.trigger.gpio.max_rate_hz;
-    c.acquisition = read_acquisition(top, rate, max_rate);
+    c.acquisition = read_acquisition(top, rate, c.trigger.driver.settings->max_rate_hz());
 
     try {
         c.scene =
@@ -1102,9 +550,9 @@ Config build(const toml::table& root, const Context& ctx) {
         fail(Origin{ctx.file(), 0, 0}, "", e.what());
     }
 
-    c.stage = read_stage(top);
-    c.truth = read_truth(top);
-    c.digitizer = read_digitizer(top, c.scene, c.truth);
+    c.stage = read_stage(top, c.scene);
+    c.backends = read_backends(top, c.scene);
+    c.digitizer = read_digitizer(top, c.scene);
     c.calibration = read_calibration(top, c.scene, c.stage.axes.front().motion);
     c.monitor = read_monitor(top);
     c.api = read_api(top);

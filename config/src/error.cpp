@@ -1,5 +1,5 @@
-// ConfigError and the driver names: the parts of lidar::config that need no toml++.
-#include <lidar/config/config.hpp>
+// ConfigError: the part of lidar::config that needs no toml++.
+#include <lidar/config/error.hpp>
 
 namespace lidar::config {
 
@@ -39,37 +39,5 @@ ConfigError::ConfigError(std::string file, int line, int column, std::string key
       column_(column),
       key_(cut(key, 128)),
       message_(cut(message, 512)) {}
-
-std::string_view to_string(StageDriver d) noexcept {
-    switch (d) {
-        case StageDriver::sim:
-            return "sim";
-        case StageDriver::modbus:
-            return "modbus";
-        case StageDriver::tic_usb:
-            return "tic-usb";
-    }
-    return "?";
-}
-
-std::string_view to_string(TriggerDriver d) noexcept {
-    switch (d) {
-        case TriggerDriver::sim:
-            return "sim";
-        case TriggerDriver::gpiod:
-            return "gpiod";
-    }
-    return "?";
-}
-
-std::string_view to_string(DigitizerDriver d) noexcept {
-    switch (d) {
-        case DigitizerDriver::sim:
-            return "sim";
-        case DigitizerDriver::licel:
-            return "licel";
-    }
-    return "?";
-}
 
 }  // namespace lidar::config

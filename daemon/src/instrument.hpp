@@ -34,19 +34,22 @@
 #include <optional>
 #include <string>
 
+#include <lidar/proto/registry.hpp>
+
+#include "devices.hpp"
 #include "disk_writer.hpp"
 #include "persistence.hpp"
-
-namespace lidar::drivers::sim {
-class SimStageMechanism;
-class SimTrigger;
-class SimDigitizer;
-}  // namespace lidar::drivers::sim
 
 namespace lidar::daemon {
 
 enum class InstrumentState : std::uint8_t { idle, armed, firing, acquiring, calibrating, fault };
 std::string_view to_string(InstrumentState s) noexcept;
+
+// The long operations. Each has an id, progress, a cancel and exactly one completion
+// (operation.done; moves and homing: stage.move_done), and shows in status.operation.
+enum class OperationKind : std::uint8_t { move, home, acquire, calibrate, monitor, set_target };
+// "move", "home", "acquire", "calibrate", "monitor", "set_target" (the API's "kind").
+std::string_view to_string(OperationKind k) noexcept;
 
 // The API's calibration result object (API.md, focus.calibrate).
 boost::json::object to_json(const CalibrationRecord& record, boost::json::storage_ptr sp = {});
@@ -84,7 +87,7 @@ class Instrument {
     // The status.get result, allocated from `sp` (the API server passes a scratch arena
     // that is reset after each reply).
     [[nodiscard]] boost::json::object status(boost::json::storage_ptr sp = {}) const;
-    [[nodiscard]] bool simulated() const noexcept { return simulated_; }
+    [[nodiscard]] bool simulated() const noexcept { return dev_->simulated(); }
 
     // API methods (event loop). Long operations return {"operation": id}.
     proto::Result<boost::json::object> stage_move(const std::string& axis, double value_um,
@@ -126,7 +129,6 @@ class Instrument {
 
   private:
     struct Operation;
-    struct Devices;
     void set_state_from_conditions(const std::string& reason);
     [[nodiscard]] std::optional<proto::RpcError> refuse_new_operation() const;
     // -32602 naming `parameter` unless target_um is finite and inside the axis's soft limits.
@@ -137,8 +139,19 @@ class Instrument {
     [[nodiscard]] std::optional<proto::RpcError> check_scan(
         const std::vector<double>& positions_um) const;
     void latch_fault(const drivers::Error& error, const std::string& where);
+    // Moves and homing: operations of one axis each, ended by their stage.move_done.
+    struct Motion {
+        std::uint64_t id = 0;
+        OperationKind kind = OperationKind::move;
+        drivers::Axis axis = drivers::Axis::z;
+        double target_um = 0.0;
+        SessionId origin = kNoSession;
+    };
+    std::uint64_t begin_motion(drivers::Axis axis, OperationKind kind, double target_um,
+                               SessionId origin);
+    void finish_motion(std::uint64_t id, const drivers::MoveDone& d);
     void emit(std::string_view method, boost::json::object params, SessionId origin = kNoSession);
-    std::uint64_t begin_operation(std::string kind, SessionId origin);
+    std::uint64_t begin_operation(OperationKind kind, SessionId origin);
     void progress(double fraction, std::string step, double remaining_s);
     void finish_operation(proto::Result<boost::json::object> result);
     void calibration_step();
@@ -176,10 +189,11 @@ class Instrument {
     // The only user of store_ after start() (and before shutdown() joins it).
     DiskWriter disk_;
     std::unique_ptr<Devices> dev_;
-    bool simulated_ = false;
+    proto::MethodRegistry backend_methods_;  // what the back-ends add (HostFaults for theirs)
     InstrumentState state_ = InstrumentState::idle;
     std::optional<drivers::Error> fault_;
-    std::unique_ptr<Operation> op_;
+    std::unique_ptr<Operation> op_;  // the running acquisition, calibration, ...
+    std::vector<Motion> motions_;    // the running moves and homings
     std::uint64_t next_operation_ = 1;
     std::vector<CalibrationRecord> history_;
     model::MisalignmentMonitor monitor_;

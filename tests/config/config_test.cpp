@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <boost/json.hpp>
 #include <lidar/config/config.hpp>
 #include <sstream>
 #include <string>
@@ -62,6 +63,17 @@ ConfigError error_of(const std::string& text, const std::vector<std::string>& ov
     }
     ADD_FAILURE() << "no ConfigError";
     return ConfigError("", 0, 0, "", "");
+}
+
+// The simulator's hidden truth, as its back-end shows it in status.get.
+boost::json::object sim_truth(const Config& c) {
+    for (const auto& b : c.backends) {
+        if (b.name != "sim") continue;
+        boost::json::object status;
+        b.settings->make()->describe(status);
+        return status.at("sim_truth").as_object();
+    }
+    return {};
 }
 
 bool contains(const std::string& s, const std::string& part) {
@@ -129,20 +141,22 @@ TEST(DefaultConfig, AllSimulatedWithHiddenTruth) {
     const Config c = cfg::default_config();
     ASSERT_EQ(c.stage.axes.size(), 1U);
     const auto& z = c.stage.axes[0];
-    EXPECT_EQ(z.driver, cfg::StageDriver::sim);
+    EXPECT_EQ(z.driver.name, "sim");
+    EXPECT_EQ(z.driver.backend, "sim");
     EXPECT_EQ(z.motion.axis, lidar::drivers::Axis::z);
     EXPECT_EQ(z.motion.min_um, -5000.0);
     EXPECT_EQ(z.motion.max_um, 5000.0);
     EXPECT_GT(z.motion.backlash_um, 0.0);
     EXPECT_EQ(z.motion.approach, lidar::drivers::ApproachSide::positive);
-    EXPECT_EQ(c.trigger.driver, cfg::TriggerDriver::sim);
-    EXPECT_GT(c.trigger.sim.time_scale, 1.0);
-    EXPECT_GE(c.trigger.sim.max_rate_hz, c.acquisition.rate_hz);
-    EXPECT_EQ(c.digitizer.driver, cfg::DigitizerDriver::sim);
-    EXPECT_GT(c.digitizer.sim.time_scale, 1.0);
-    EXPECT_NE(c.truth.s0_um, 0.0);
-    EXPECT_EQ(c.digitizer.sim.truth.s0_um, c.truth.s0_um);
-    EXPECT_EQ(c.digitizer.sim.scene.sampling().bins(), c.scene.sampling().bins());
+    EXPECT_EQ(c.trigger.driver.name, "sim");
+    EXPECT_GE(c.trigger.driver.settings->max_rate_hz(), c.acquisition.rate_hz);
+    EXPECT_EQ(c.digitizer.driver.name, "sim");
+    // One clock for every simulated device, and the hidden truth: the [sim] back-end's.
+    ASSERT_EQ(c.backends.size(), 1U);
+    EXPECT_EQ(c.backends[0].name, "sim");
+    const auto sim = c.backends[0].settings->make();
+    EXPECT_GT(sim->time_scale(), 1.0);
+    EXPECT_NE(sim_truth(c).at("s0_um").as_double(), 0.0);
     EXPECT_EQ(c.api.unix_socket.rfind("/run/lidar-focusd/", 0), 0U);
     EXPECT_EQ(c.api.socket_mode, 0660U);
     EXPECT_EQ(c.state_dir, std::filesystem::path("/var/lib/lidar-focusd"));
@@ -186,20 +200,24 @@ TEST(Examples, HardwareCombinations) {
     const Config three = cfg::load(dir / "three-axis-modbus_gpiod_licel.toml");
     ASSERT_EQ(three.stage.axes.size(), 3U);
     EXPECT_EQ(three.stage.axes[1].motion.axis, lidar::drivers::Axis::x);
-    EXPECT_EQ(three.stage.axes[2].modbus.link.unit_id, 3);
-    EXPECT_EQ(three.trigger.driver, cfg::TriggerDriver::gpiod);
-    EXPECT_EQ(three.digitizer.driver, cfg::DigitizerDriver::licel);
-    // The recorder's range gates come from [sampling].
-    EXPECT_EQ(three.digitizer.licel.bins, 4096U);
-    EXPECT_NEAR(three.digitizer.licel.bin_width_m, 3.747, 1e-3);  // c dt / 2 for 25 ns
+    EXPECT_EQ(three.stage.axes[2].driver.name, "modbus");
+    EXPECT_TRUE(three.stage.axes[2].driver.backend.empty());
+    EXPECT_TRUE(contains(three.effective_toml, "unit_id = 3")) << three.effective_toml;
+    EXPECT_EQ(three.trigger.driver.name, "gpiod");
+    EXPECT_EQ(three.digitizer.driver.name, "licel");
+    // What the raw-data files say of the recorder comes from [digitizer.licel].
+    const auto recorder = three.digitizer.driver.settings->recorder();
+    ASSERT_TRUE(recorder.analog_input_range_mv.has_value());
+    EXPECT_GT(*recorder.analog_input_range_mv, 0.0);
 
     const Config tic = cfg::load(dir / "tic-usb_gpiod_licel.toml");
-    EXPECT_EQ(tic.stage.axes[0].driver, cfg::StageDriver::tic_usb);
-    EXPECT_EQ(tic.stage.axes[0].tic.serial_number, "00123456");
+    EXPECT_EQ(tic.stage.axes[0].driver.name, "tic-usb");
+    EXPECT_TRUE(contains(tic.effective_toml, "00123456")) << tic.effective_toml;
 
     const Config rtu = cfg::load(dir / "modbus-rtu-leadshine_gpiod_licel.toml");
-    EXPECT_EQ(rtu.stage.axes[0].modbus.link.kind, lidar::drivers::modbus::Link::Kind::rtu);
-    EXPECT_EQ(rtu.stage.axes[0].modbus.map.name, "leadshine-pr");
+    EXPECT_EQ(rtu.stage.axes[0].driver.name, "modbus");
+    EXPECT_TRUE(contains(rtu.effective_toml, "leadshine-pr")) << rtu.effective_toml;
+    EXPECT_TRUE(contains(rtu.effective_toml, "rtu")) << rtu.effective_toml;
 }
 
 // --- errors in the file -------------------------------------------------------------------
@@ -216,13 +234,12 @@ TEST(Errors, UnknownTopLevelKey) {
 
 TEST(Errors, UnknownKeyInASubtable) {
     const std::string text =
-        replace(default_text(), "time_scale = 5.0                # as the trigger",
-                "time_scale = 5.0\n  seeed = 3");
+        replace(default_text(), "[digitizer.sim]\nseed = 1", "[digitizer.sim]\nseed = 1\n  seeed = 3");
     const auto e = error_of(text);
     EXPECT_EQ(e.line(), line_of(text, "  seeed = 3"));
     EXPECT_EQ(e.column(), 3);
     EXPECT_EQ(e.key(), "digitizer.sim.seeed");
-    EXPECT_TRUE(contains(e.message(), "seed, time_scale")) << e.what();
+    EXPECT_TRUE(contains(e.message(), "are: seed")) << e.what();
     EXPECT_EQ(std::string(e.what()).rfind("test.toml:", 0), 0U) << e.what();
 }
 
@@ -390,8 +407,7 @@ TEST(Overrides, NumberStringBoolArray) {
     EXPECT_EQ(c.api.unix_socket, "/tmp/api.sock");
     EXPECT_FALSE(c.monitor.enabled);
     EXPECT_EQ(c.calibration.positions_um, (std::vector<double>{0.0, 1000.0, 2000.5}));
-    EXPECT_EQ(c.truth.s0_um, -300.0);
-    EXPECT_EQ(c.digitizer.sim.truth.s0_um, -300.0);
+    EXPECT_EQ(sim_truth(c).at("s0_um").as_double(), -300.0);
     EXPECT_EQ(c.api.socket_mode, 0600U);
     EXPECT_TRUE(contains(c.effective_toml, "backlash_um = 20.0"));
 }
@@ -514,10 +530,34 @@ TEST(HostileValues, HugeValuesAreCutInMessages) {
     EXPECT_LT(std::string(key.what()).size(), 1200U);
 }
 
-TEST(DriverNames, ToString) {
-    EXPECT_EQ(cfg::to_string(cfg::StageDriver::tic_usb), "tic-usb");
-    EXPECT_EQ(cfg::to_string(cfg::TriggerDriver::gpiod), "gpiod");
-    EXPECT_EQ(cfg::to_string(cfg::DigitizerDriver::licel), "licel");
+template <class Entries>
+std::vector<std::string> names_of(const Entries& entries) {
+    std::vector<std::string> names;
+    for (const auto* e : entries) names.emplace_back(e->name);
+    return names;
+}
+
+TEST(DriverRegistry, ListsEveryBuiltInDriverOnce) {
+    using V = std::vector<std::string>;
+    EXPECT_EQ(names_of(lidar::drivers::stage_drivers()), (V{"sim", "modbus", "tic-usb"}));
+    EXPECT_EQ(names_of(lidar::drivers::trigger_drivers()), (V{"sim", "gpiod"}));
+    EXPECT_EQ(names_of(lidar::drivers::digitizer_drivers()), (V{"sim", "licel"}));
+    EXPECT_EQ(names_of(lidar::drivers::backends()), (V{"sim"}));
+}
+
+TEST(DriverRegistry, AnUnknownDriverNamesTheKnownOnes) {
+    const auto e = error_of(default_text(), {"stage.axis.0.driver=\"acme\""});
+    EXPECT_EQ(e.key(), "stage.axis.0.driver");
+    EXPECT_TRUE(contains(e.message(), "\"sim\", \"modbus\", \"tic-usb\"")) << e.what();
+    const auto t = error_of(default_text(), {"trigger.driver=\"acme\""});
+    EXPECT_TRUE(contains(t.message(), "\"sim\", \"gpiod\"")) << t.what();
+}
+
+TEST(DriverRegistry, ADriversTableIsCheckedByTheDriverEvenWhenNotSelected) {
+    // The Modbus table of a simulated axis is kept at hand, and still checked.
+    const auto e = error_of(default_text(), {"stage.axis.0.modbus.preset=\"nope\""});
+    EXPECT_EQ(e.key(), "stage.axis.0.modbus.preset");
+    EXPECT_TRUE(contains(e.message(), "oriental-az")) << e.what();
 }
 
 }  // namespace

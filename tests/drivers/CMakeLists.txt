@@ -16,7 +16,7 @@ add_executable(drivers_tests ${LIDAR_DRIVERS_TEST_SOURCES})
 # Tests may reach private headers of the drivers (scripted transports, codecs).
 target_include_directories(drivers_tests PRIVATE ${PROJECT_SOURCE_DIR}/drivers/src
                                                  ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(drivers_tests PRIVATE lidar::drivers GTest::gmock GTest::gtest_main
+target_link_libraries(drivers_tests PRIVATE lidar::drivers lidar::drivers_sim GTest::gmock GTest::gtest_main
                       PkgConfig::LIBMODBUS PkgConfig::LIBUSB PkgConfig::LIBGPIOD Boost::headers)
 target_compile_definitions(drivers_tests PRIVATE
   LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}"

@@ -8,7 +8,7 @@
 #   build/fuzz/bin/fuzz_proto_message -max_total_time=600 tests/fuzz/corpus/proto_message
 add_library(lidar_fuzz_targets STATIC targets.cpp)
 target_include_directories(lidar_fuzz_targets PRIVATE ${PROJECT_SOURCE_DIR}/drivers/src)
-target_link_libraries(lidar_fuzz_targets PUBLIC lidar_daemon_core lidar::config lidar::proto lidar::drivers
+target_link_libraries(lidar_fuzz_targets PUBLIC lidar_daemon_core lidar::config lidar::proto lidar::drivers lidar::drivers_sim
                       lidar_sim_stage_core)
 lidar_set_warnings(lidar_fuzz_targets)
 

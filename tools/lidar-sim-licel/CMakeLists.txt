@@ -4,5 +4,5 @@
 # lidar::drivers). server.cpp is its only translation unit with Boost.Asio.
 add_executable(lidar-sim-licel main.cpp options.cpp server.cpp)
 target_include_directories(lidar-sim-licel PRIVATE ${PROJECT_SOURCE_DIR}/drivers/src)
-target_link_libraries(lidar-sim-licel PRIVATE lidar::drivers Boost::headers)
+target_link_libraries(lidar-sim-licel PRIVATE lidar::drivers_sim Boost::headers)
 lidar_set_warnings(lidar-sim-licel)

@@ -4,7 +4,7 @@
 # tests (tests/fuzz) link as well.
 add_library(lidar_sim_stage_core STATIC emulation.cpp request.cpp)
 target_include_directories(lidar_sim_stage_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(lidar_sim_stage_core PUBLIC lidar::drivers)
+target_link_libraries(lidar_sim_stage_core PUBLIC lidar::drivers_sim)
 lidar_set_warnings(lidar_sim_stage_core)
 
 add_executable(lidar-sim-stage main.cpp)

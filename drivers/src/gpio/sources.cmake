@@ -5,4 +5,6 @@ list(APPEND LIDAR_DRIVERS_SOURCES
   src/gpio/error.cpp
   src/gpio/libgpiod.cpp
   src/gpio/trigger.cpp
+  src/gpio/entry.cpp
 )
+list(APPEND LIDAR_TRIGGER_ENTRIES gpiod_trigger)

@@ -3,4 +3,7 @@
 list(APPEND LIDAR_DRIVERS_SOURCES
   src/licel/error.cpp
   src/licel/protocol.cpp
-  src/licel/digitizer.cpp)
+  src/licel/digitizer.cpp
+  src/licel/entry.cpp
+)
+list(APPEND LIDAR_DIGITIZER_ENTRIES licel_digitizer)

@@ -21,55 +21,34 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
-#include <lidar/drivers/gpio/trigger.hpp>
-#include <lidar/drivers/licel/digitizer.hpp>
-#include <lidar/drivers/modbus/stage.hpp>
-#include <lidar/drivers/sim/digitizer.hpp>
-#include <lidar/drivers/sim/stage.hpp>
-#include <lidar/drivers/sim/trigger.hpp>
+#include <lidar/config/error.hpp>
+#include <lidar/drivers/registry.hpp>
 #include <lidar/drivers/stage.hpp>
-#include <lidar/drivers/usb/tic.hpp>
 #include <lidar/model/monitor.hpp>
 #include <lidar/model/plan.hpp>
 #include <lidar/model/signal.hpp>
+#include <memory>
 #include <optional>
-#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
 
 namespace lidar::config {
 
-class ConfigError : public std::runtime_error {
-  public:
-    // what(): "FILE:LINE:COLUMN: KEY: MESSAGE" (line/column omitted when 0).
-    ConfigError(std::string file, int line, int column, std::string key, std::string message);
-    [[nodiscard]] const std::string& file() const noexcept { return file_; }
-    [[nodiscard]] int line() const noexcept { return line_; }
-    [[nodiscard]] int column() const noexcept { return column_; }
-    [[nodiscard]] const std::string& key() const noexcept { return key_; }
-    [[nodiscard]] const std::string& message() const noexcept { return message_; }
-
-  private:
-    std::string file_;
-    int line_;
-    int column_;
-    std::string key_;
-    std::string message_;
+// A device's driver as the configuration chose it: its registry name and its settings,
+// read and checked by the driver's own entry (lidar/drivers/registry.hpp), which builds the
+// device from them.
+template <class Configured>
+struct DriverChoice {
+    std::string name;                            // "modbus", "tic-usb", ...
+    std::string backend;                         // the back-end it belongs to, or empty
+    std::shared_ptr<const Configured> settings;  // never null after parse()
 };
-
-enum class StageDriver : std::uint8_t { sim, modbus, tic_usb };  // "sim", "modbus", "tic-usb"
-enum class TriggerDriver : std::uint8_t { sim, gpiod };          // "sim", "gpiod"
-enum class DigitizerDriver : std::uint8_t { sim, licel };        // "sim", "licel"
 
 // [[stage.axis]]: one per axis (z required; x, y optional).
 struct AxisConfig {
-    StageDriver driver = StageDriver::sim;
     drivers::AxisMotionSettings motion;  // axis, soft limits, backlash, approach, ...
-    drivers::sim::SimAxisSettings sim;   // driver = "sim": [stage.axis.sim]
-    drivers::sim::SimAxisControllerSettings sim_link;
-    drivers::modbus::Settings modbus;  // driver = "modbus": preset + [stage.axis.modbus]
-    drivers::TicSettings tic;          // driver = "tic-usb": [stage.axis.tic]
+    DriverChoice<drivers::AxisDriverConfig> driver;  // driver = "..." and its table
 };
 
 struct StageConfig {
@@ -78,18 +57,18 @@ struct StageConfig {
 
 // [trigger]
 struct TriggerConfig {
-    TriggerDriver driver = TriggerDriver::sim;
-    drivers::GpioTriggerSettings gpio;     // [trigger.gpio]
-    drivers::sim::SimTriggerSettings sim;  // [trigger.sim]
+    DriverChoice<drivers::TriggerDriverConfig> driver;
 };
 
 // [digitizer]
 struct DigitizerConfig {
-    DigitizerDriver driver = DigitizerDriver::sim;
-    drivers::licel::LicelSettings licel;  // [digitizer.licel]
-    // [digitizer.sim] (seed, time_scale); its scene comes from the receiver/laser/
-    // acquisition/detector sections and its truth from [sim.truth].
-    drivers::sim::SimDigitizerSettings sim;
+    DriverChoice<drivers::DigitizerDriverConfig> driver;
+};
+
+// A back-end's top-level section (registry.hpp), read whether or not a driver uses it.
+struct BackendChoice {
+    std::string name;
+    std::shared_ptr<const drivers::BackendConfig> settings;
 };
 
 // [acquisition]
@@ -168,9 +147,8 @@ struct Config {
     ApiConfig api;
     std::filesystem::path state_dir = "/var/lib/lidar-focusd";  // [service] state_dir
     LoggingConfig logging;
-    // [sim.truth]: the simulated digitizer's hidden alignment (s0_um, sign, fiber_dx_m,
-    // fiber_dy_m, tilt_x_rad, tilt_y_rad). Also copied into digitizer.sim.truth.
-    drivers::sim::DigitizerTruth truth;
+    // The back-ends' own top-level sections, in registry order.
+    std::vector<BackendChoice> backends;
     // The effective configuration as TOML (defaults filled in), for config.get.
     std::string effective_toml;
 };
@@ -187,9 +165,5 @@ Config load(const std::filesystem::path& file, const std::vector<std::string>& o
 std::string_view default_config_text() noexcept;
 // parse(default_config_text(), "<embedded default>", overrides).
 Config default_config(const std::vector<std::string>& overrides = {});
-
-std::string_view to_string(StageDriver d) noexcept;
-std::string_view to_string(TriggerDriver d) noexcept;
-std::string_view to_string(DigitizerDriver d) noexcept;
 
 }  // namespace lidar::config

@@ -1,0 +1,127 @@
+#pragma once
+// What the files of the instrument share (instrument.cpp: devices, state machine, faults,
+// status; instrument_stage.cpp: motion and laser; instrument_acquire.cpp: acquisitions and
+// their files; instrument_calibrate.cpp: focus calibration and targets;
+// instrument_monitor.cpp: misalignment monitoring). Private to the daemon.
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <boost/json.hpp>
+#include <lidar/proto/error_codes.hpp>
+#include <string>
+
+#include "instrument.hpp"
+
+namespace lidar::daemon {
+
+struct Instrument::Operation {
+    std::uint64_t id = 0;
+    OperationKind kind = OperationKind::acquire;
+    SessionId origin = kNoSession;
+    double fraction = 0.0;
+    std::string step;
+    double remaining_s = 0.0;
+    bool cancelled = false;
+    std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+    // Calibration.
+    std::vector<double> positions_um;
+    std::vector<std::uint64_t> shots;
+    std::size_t index = 0;
+    std::vector<model::Profile> profiles;
+    model::TargetMode target = model::TargetMode::infinity;
+    std::optional<double> target_q_um;
+    bool started_train = false;
+    // Its measurements are complete and its record is being written: what would end it
+    // now (an inhibit, a disarm, a cancel, a fault) has nothing left to stop, and ending it
+    // would report as failed a record that is on disk. It ends when the write does.
+    bool saving = false;
+
+    [[nodiscard]] std::string name() const { return std::string(to_string(kind)); }
+};
+
+namespace detail {
+
+namespace json = boost::json;
+using drivers::Axis;
+using proto::RpcError;
+
+inline RpcError rpc(int code, std::string message) {
+    return RpcError{code, std::move(message), {}};
+}
+
+inline RpcError device_rpc(const drivers::Error& e) {
+    return proto::device_error(e.code, e.describe());
+}
+
+inline std::optional<Axis> parse_axis(const std::string& name) {
+    if (name == "z") return Axis::z;
+    if (name == "x") return Axis::x;
+    if (name == "y") return Axis::y;
+    return std::nullopt;
+}
+
+inline json::value optional_number(const std::optional<double>& v) {
+    return v ? json::value(*v) : json::value(nullptr);
+}
+
+inline json::object error_json(const drivers::Error& e) {
+    return proto::error_object(e.code, e.describe());
+}
+
+// Memory a recorded profile holds while its file waits for the disk.
+inline std::size_t profile_bytes(const drivers::AcquiredProfile& p) {
+    return sizeof p + (p.photon_counts.size() + p.analog_mv.size()) * sizeof(double) +
+           p.source.size();
+}
+
+// Operations whose data mean nothing without a trusted stage position.
+inline bool operation_needs_position(OperationKind kind) {
+    return kind == OperationKind::calibrate || kind == OperationKind::monitor ||
+           kind == OperationKind::set_target;
+}
+
+inline std::string_view target_name(model::TargetMode m) {
+    switch (m) {
+        case model::TargetMode::infinity:
+            return "infinity";
+        case model::TargetMode::max_capture:
+            return "max-capture";
+        case model::TargetMode::dynamic_range:
+            return "dynamic-range";
+        case model::TargetMode::given_q:
+            return "given-q";
+    }
+    return "infinity";
+}
+
+inline json::object laser_json(const drivers::TriggerStatus& t) {
+    json::object laser;
+    laser["armed"] = t.armed;
+    laser["firing"] = t.firing;
+    laser["inhibited"] = t.inhibited;
+    laser["rate_hz"] = t.rate_hz;
+    laser["pulses"] = t.pulses;
+    return laser;
+}
+
+inline RpcError trigger_rpc(const drivers::Error& e) {
+    if (e.code == drivers::errc::inhibited || e.code == drivers::errc::not_armed)
+        return RpcError{proto::kSafetyInterlock, e.describe(), {}};
+    if (e.code == drivers::errc::invalid_argument)
+        return RpcError{proto::kInvalidParams, "parameter 'rate_hz': " + e.describe(), {}};
+    return proto::device_error(e.code, e.describe());
+}
+
+inline bool any_axis_moving(const drivers::FocusStage& stage) {
+    for (Axis a : stage.axes()) {
+        const auto snap = stage.snapshot(a);
+        if (snap.moving || snap.homing) return true;
+    }
+    return false;
+}
+
+}  // namespace detail
+
+// The last accepted calibration, or nullptr.
+const CalibrationRecord* last_good(const std::vector<CalibrationRecord>& history);
+}  // namespace lidar::daemon

@@ -1,0 +1,59 @@
+// The registry entry of the Licel transient-recorder digitizer: [digitizer] driver =
+// "licel", its settings in [digitizer.licel]; the range gates and the wavelength come from
+// [sampling] and [laser] (docs/HARDWARE.md, config/README.md).
+#include <lidar/config/section.hpp>
+#include <lidar/drivers/licel/digitizer.hpp>
+#include <lidar/drivers/registry.hpp>
+#include <lidar/model/signal.hpp>
+
+namespace lidar::drivers::entries {
+
+namespace {
+
+using config::above;
+
+class Configured final : public DigitizerDriverConfig {
+  public:
+    explicit Configured(licel::LicelSettings s) : s_(std::move(s)) {}
+    RecorderInfo recorder() const override {
+        RecorderInfo r;
+        r.analog_input_range_mv = s_.input_range_mv;
+        r.adc_bits = s_.adc_bits;
+        return r;
+    }
+    std::unique_ptr<Digitizer> make(BuildContext& ctx) const override {
+        return std::make_unique<licel::LicelDigitizer>(s_, ctx.post);
+    }
+
+  private:
+    licel::LicelSettings s_;
+};
+
+std::shared_ptr<const DigitizerDriverConfig> read(config::Section& l, const ReadContext& ctx) {
+    licel::LicelSettings x;
+    x.host = l.text("host", x.host);
+    x.port = l.integer_as<std::uint16_t>("port", x.port, 1, 65535);
+    x.recorder = l.integer_as<unsigned>("recorder", x.recorder, 0, 15);
+    x.input_range_mv = l.number("input_range_mv", x.input_range_mv, above(0, 1e4, "mV"));
+    x.adc_bits = l.integer_as<unsigned>("adc_bits", x.adc_bits, 0, 24);
+    x.analog = l.flag("analog", x.analog);
+    x.photon_counting = l.flag("photon_counting", x.photon_counting);
+    x.memory = l.choice<char>("memory", x.memory, {{"A", 'A'}, {"B", 'B'}});
+    x.connect_timeout = l.millis("connect_timeout_ms", x.connect_timeout, 1, 600'000);
+    x.read_timeout = l.millis("read_timeout_ms", x.read_timeout, 1, 600'000);
+    x.poll_period = l.millis("poll_ms", x.poll_period, 1, 60'000);
+    l.finish();
+    const auto& g = ctx.scene->sampling();
+    x.bins = static_cast<std::uint32_t>(g.bins());
+    x.bin_width_m = g.bin_width_m();
+    x.first_bin_range_m = g.first_bin_range_m();
+    x.wavelength_nm = ctx.scene->laser().wavelength_m() * 1e9;
+    l.checked([&] { x.validate(); });
+    return std::make_shared<Configured>(std::move(x));
+}
+
+}  // namespace
+
+extern const DigitizerDriverEntry licel_digitizer{"licel", "licel", &read};
+
+}  // namespace lidar::drivers::entries
