@@ -106,7 +106,7 @@ proto::Result<json::object> Instrument::acquire(std::optional<std::uint32_t> sho
         if (auto refused = refuse_recording()) return *refused;
     }
     const std::uint64_t id = begin_operation(OperationKind::acquire, origin);
-    progress(0.0, "acquiring", n / cfg_.acquisition.rate_hz);
+    progress(0.0, "acquiring", n / (cfg_.acquisition.rate_hz * dev_->time_scale()));
     run_acquisition(
         n, record.value_or(true), [this, id](drivers::Result<drivers::AcquiredProfile> p) {
             if (!op_ || op_->id != id) return;

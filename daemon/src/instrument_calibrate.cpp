@@ -148,7 +148,7 @@ void Instrument::calibration_step() {
             }
             auto timer = std::make_shared<asio::steady_timer>(
                 io_, std::chrono::milliseconds(
-                         static_cast<std::int64_t>(1000.0 * cfg_.calibration.settle_s)));
+                         static_cast<std::int64_t>(1000.0 * cfg_.calibration.settle_s / dev_->time_scale())));
             timer->async_wait([this, id, timer, remaining, n,
                                position = d.position_um.value_or(d.target_um)](auto) {
                 if (!op_ || op_->id != id) return;

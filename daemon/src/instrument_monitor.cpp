@@ -35,7 +35,7 @@ void Instrument::schedule_monitor_cycle() {
     if (!cfg_.monitor.enabled || shut_down_) return;
     if (!monitor_timer_) monitor_timer_ = std::make_unique<asio::steady_timer>(io_);
     monitor_timer_->expires_after(std::chrono::milliseconds(
-        static_cast<std::int64_t>(1000.0 * cfg_.monitor.options.cycle_s)));
+        static_cast<std::int64_t>(1000.0 * cfg_.monitor.options.cycle_s / dev_->time_scale())));
     monitor_timer_->async_wait([this](boost::system::error_code ec) {
         if (ec || shut_down_) return;
         start_monitor_cycle();

@@ -376,6 +376,68 @@ fs::path write_licel_file(const fs::path& dir, const drivers::AcquiredProfile& p
                              ": this name and the next 99 are taken");
 }
 
+namespace {
+
+// Line 2: site (possibly with spaces: everything before the first date, as
+// atmospheric_lidar and RMlicel.cpp read it), times, position, angles, custom field.
+void read_location(Header& h, const std::vector<std::string_view>& t, LicelFile& file) {
+    std::size_t i = 0;
+    while (i < t.size() && !looks_like_date(t[i])) {
+        if (!file.site.empty()) file.site += ' ';
+        file.site += t[i];
+        ++i;
+    }
+    if (i + 8 > t.size()) {
+        h.fail(
+            "expected site, start and stop date and time, altitude, longitude, "
+            "latitude and zenith angle");
+    }
+    file.start = h.time(t[i], t[i + 1], "start time");
+    file.stop = h.time(t[i + 2], t[i + 3], "stop time");
+    file.altitude_m = h.real(t[i + 4], "altitude");
+    file.longitude_deg = h.real(t[i + 5], "longitude");
+    file.latitude_deg = h.real(t[i + 6], "latitude");
+    file.zenith_deg = h.real(t[i + 7], "zenith angle");
+    for (std::size_t k = i + 8; k < t.size(); ++k) {
+        if (t[k].front() == '"') {
+            std::string_view c = t[k].substr(1);
+            if (!c.empty() && c.back() == '"') c.remove_suffix(1);
+            file.custom = std::string(c);
+        } else if (k == i + 8) {
+            // The azimuth (current format); older files have other numbers here
+            // (temperature and pressure follow it), which are not kept.
+            file.azimuth_deg = h.real(t[k], "azimuth angle");
+        }
+    }
+}
+
+// A dataset description line (16 fields).
+LicelDataset read_dataset(Header& h, const std::vector<std::string_view>& t) {
+    LicelDataset d;
+    const auto type = h.integer<unsigned>(t[1], "dataset type");
+    // 0 analog, 1 photon counting, 2 and 3 their squared sums, 4 power meter,
+    // 5 overflow (Licel's Python LicelFileReader, dataSet.dataType).
+    d.photon_counting = type == 1 || type == 3;
+    d.laser = h.integer<unsigned>(t[2], "laser");
+    d.bins = h.integer<unsigned>(t[3], "number of bins");
+    d.pmt_high_voltage_v = h.integer<unsigned>(t[5], "PMT high voltage");
+    d.bin_width_m = h.real(t[6], "bin width");
+    const std::size_t dot = t[7].find('.');
+    if (dot == std::string_view::npos || dot + 2 != t[7].size()) {
+        h.fail("wavelength \"" + std::string(t[7]) + "\" is not like 00532.o");
+    }
+    d.wavelength_nm = h.integer<unsigned>(t[7].substr(0, dot), "wavelength");
+    d.polarisation = t[7][dot + 1];
+    d.adc_bits = h.integer<unsigned>(t[12], "ADC bits");
+    d.shots = h.integer<std::uint32_t>(t[13], "dataset shots");
+    const double level = h.real(t[14], "input range / discriminator level");
+    d.input_range_mv = (type == 0 || type == 2) ? level * 1000.0 : level;
+    d.recorder_id = std::string(t[15]);
+    return d;
+}
+
+}  // namespace
+
 LicelFile parse_licel_file(std::string_view bytes, std::string_view what) {
     Header h{what};
     std::size_t offset = 0;
@@ -397,39 +459,8 @@ LicelFile parse_licel_file(std::string_view bytes, std::string_view what) {
         if (t.empty()) h.fail("no file name");
         file.file_name = std::string(t[0]);
     }
-    // Line 2: site (possibly with spaces: everything before the first date, as
-    // atmospheric_lidar and RMlicel.cpp read it), times, position, angles, custom field.
-    {
-        const auto t = tokens(next_line());
-        std::size_t i = 0;
-        while (i < t.size() && !looks_like_date(t[i])) {
-            if (!file.site.empty()) file.site += ' ';
-            file.site += t[i];
-            ++i;
-        }
-        if (i + 8 > t.size()) {
-            h.fail(
-                "expected site, start and stop date and time, altitude, longitude, "
-                "latitude and zenith angle");
-        }
-        file.start = h.time(t[i], t[i + 1], "start time");
-        file.stop = h.time(t[i + 2], t[i + 3], "stop time");
-        file.altitude_m = h.real(t[i + 4], "altitude");
-        file.longitude_deg = h.real(t[i + 5], "longitude");
-        file.latitude_deg = h.real(t[i + 6], "latitude");
-        file.zenith_deg = h.real(t[i + 7], "zenith angle");
-        for (std::size_t k = i + 8; k < t.size(); ++k) {
-            if (t[k].front() == '"') {
-                std::string_view c = t[k].substr(1);
-                if (!c.empty() && c.back() == '"') c.remove_suffix(1);
-                file.custom = std::string(c);
-            } else if (k == i + 8) {
-                // The azimuth (current format); older files have other numbers here
-                // (temperature and pressure follow it), which are not kept.
-                file.azimuth_deg = h.real(t[k], "azimuth angle");
-            }
-        }
-    }
+    // Line 2: site, times, position, angles, custom field.
+    read_location(h, tokens(next_line()), file);
     // Line 3: laser 1 shots and rate, laser 2 shots and rate, number of datasets, ...
     std::size_t datasets = 0;
     {
@@ -445,27 +476,7 @@ LicelFile parse_licel_file(std::string_view bytes, std::string_view what) {
             h.fail("dataset " + std::to_string(n + 1) + ": expected 16 fields, found " +
                    std::to_string(t.size()));
         }
-        LicelDataset d;
-        const auto type = h.integer<unsigned>(t[1], "dataset type");
-        // 0 analog, 1 photon counting, 2 and 3 their squared sums, 4 power meter,
-        // 5 overflow (Licel's Python LicelFileReader, dataSet.dataType).
-        d.photon_counting = type == 1 || type == 3;
-        d.laser = h.integer<unsigned>(t[2], "laser");
-        d.bins = h.integer<unsigned>(t[3], "number of bins");
-        d.pmt_high_voltage_v = h.integer<unsigned>(t[5], "PMT high voltage");
-        d.bin_width_m = h.real(t[6], "bin width");
-        const std::size_t dot = t[7].find('.');
-        if (dot == std::string_view::npos || dot + 2 != t[7].size()) {
-            h.fail("wavelength \"" + std::string(t[7]) + "\" is not like 00532.o");
-        }
-        d.wavelength_nm = h.integer<unsigned>(t[7].substr(0, dot), "wavelength");
-        d.polarisation = t[7][dot + 1];
-        d.adc_bits = h.integer<unsigned>(t[12], "ADC bits");
-        d.shots = h.integer<std::uint32_t>(t[13], "dataset shots");
-        const double level = h.real(t[14], "input range / discriminator level");
-        d.input_range_mv = (type == 0 || type == 2) ? level * 1000.0 : level;
-        d.recorder_id = std::string(t[15]);
-        file.datasets.push_back(std::move(d));
+        file.datasets.push_back(read_dataset(h, t));
     }
     // The CR LF that ends the header.
     ++h.line_number;

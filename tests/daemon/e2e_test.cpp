@@ -427,7 +427,8 @@ namespace {
 // inhibited is refused; a client's notification is executed; a subscription replaces the
 // old one.
 TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
-    Daemon d(temp_dir("review"), {"--set", "calibration.settle_s=3"});
+    // settle_s is device time: 15 s are 3 s of real time at the default time_scale of 5.
+    Daemon d(temp_dir("review"), {"--set", "calibration.settle_s=15"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
@@ -549,6 +550,47 @@ TEST(Daemon, PipelinedRepliesLargerThanTheSocketBufferArriveWholeAndInOrder) {
         EXPECT_EQ(json::parse(*line).as_object().at("id").as_int64(), id);
     }
     EXPECT_TRUE(half.closed_by_peer(5s));
+    EXPECT_EQ(d.terminate(), 0);
+}
+
+}  // namespace
+
+namespace {
+
+// Moves and homing are operations like the others: they show in status.operation while
+// they run, focus.cancel ends them by id, and they complete once (stage.move_done).
+TEST(Daemon, MovesAreOperationsThatShowInTheStatusAndAreCancelledById) {
+    // A slow carriage (100 um/s of device time), so that the move is still running when
+    // it is cancelled.
+    Daemon d(temp_dir("move-operation"), {"--set", "stage.axis.0.sim.velocity_um_s=100"});
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    ASSERT_TRUE(c.call("events.subscribe").contains("result"));
+    json::object sync;
+    sync["axis"] = "z";
+    ASSERT_TRUE(c.call("stage.sync", sync).contains("result")) << d.log();
+    json::object move;
+    move["axis"] = "z";
+    move["position_um"] = -4000.0;
+    const auto id = operation_of(c.call("stage.move", move));
+    const auto status = result(c.call("status.get"));
+    ASSERT_TRUE(status.at("operation").is_object()) << json::serialize(status);
+    const auto& op = status.at("operation").as_object();
+    EXPECT_EQ(op.at("id").to_number<std::int64_t>(), id);
+    EXPECT_EQ(op.at("kind"), "move");
+    // Another id cancels nothing; the move's own id ends it.
+    json::object other;
+    other["operation"] = id + 1000;
+    EXPECT_FALSE(result(c.call("focus.cancel", other)).at("cancelled").as_bool());
+    json::object mine;
+    mine["operation"] = id;
+    EXPECT_TRUE(result(c.call("focus.cancel", mine)).at("cancelled").as_bool());
+    const auto done = c.wait_note("stage.move_done", id, 30s);
+    ASSERT_TRUE(done) << d.log();
+    EXPECT_FALSE(done->at("params").as_object().at("ok").as_bool()) << json::serialize(*done);
+    EXPECT_TRUE(result(c.call("status.get")).at("operation").is_null());
+    // Once ended, its id cancels nothing.
+    EXPECT_FALSE(result(c.call("focus.cancel", mine)).at("cancelled").as_bool());
     EXPECT_EQ(d.terminate(), 0);
 }
 
