@@ -1,10 +1,11 @@
-# proto_tests: the JSON-RPC codec, parameter helpers, line framer and method table of
-# lidar::proto; the table is compared with the headings of proto/API.md.
+# proto_tests: the JSON-RPC codec, parameter helpers, line framer, method table and method
+# registry of lidar::proto; the table is compared with the headings of proto/API.md.
 add_executable(proto_tests
   codec_test.cpp
   params_test.cpp
   framer_test.cpp
   methods_test.cpp
+  registry_test.cpp
   failing_allocation.cpp
 )
 target_link_libraries(proto_tests PRIVATE lidar::proto GTest::gmock GTest::gtest_main)
