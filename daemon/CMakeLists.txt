@@ -1,6 +1,6 @@
 # lidar-focusd: the service. lidar_daemon_core holds everything but main() (Licel raw data
-# files, the state directory, the instrument, the API server) so that the unit tests link
-# the code the daemon runs; the end-to-end tests run the real binary.
+# files, the state directory, the instrument, the API server and the methods it serves) so
+# that the unit tests link the code the daemon runs; the end-to-end tests run the real binary.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET GLOBAL libsystemd)
 find_package(spdlog REQUIRED)
@@ -12,6 +12,7 @@ add_library(lidar_daemon_core STATIC
   src/time_text.cpp
   src/instrument.cpp
   src/api_server.cpp
+  src/methods.cpp
 )
 target_include_directories(lidar_daemon_core
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)

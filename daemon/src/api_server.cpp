@@ -7,12 +7,12 @@
 #include <unistd.h>
 
 #include <array>
-#include <boost/asio/steady_timer.hpp>
-#include <chrono>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/local/stream_protocol.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/json.hpp>
+#include <chrono>
 #include <cstddef>
 #include <deque>
 #include <filesystem>
@@ -23,14 +23,11 @@
 #include <lidar/proto/message.hpp>
 #include <lidar/proto/methods.hpp>
 #include <lidar/proto/params.hpp>
+#include <lidar/proto/registry.hpp>
 #include <optional>
 #include <set>
 #include <sstream>
 #include <unordered_map>
-
-#ifndef LIDAR_VERSION
-#define LIDAR_VERSION "0.0.0"
-#endif
 
 namespace lidar::daemon {
 
@@ -51,14 +48,6 @@ bool same_secret(std::string_view a, std::string_view b) noexcept {
         diff = static_cast<unsigned char>(diff | (x ^ y));
     }
     return diff == 0;
-}
-
-std::optional<model::TargetMode> parse_target(const std::string& s) {
-    if (s == "infinity") return model::TargetMode::infinity;
-    if (s == "max-capture") return model::TargetMode::max_capture;
-    if (s == "dynamic-range") return model::TargetMode::dynamic_range;
-    if (s == "given-q") return model::TargetMode::given_q;
-    return std::nullopt;
 }
 
 }  // namespace
@@ -96,8 +85,13 @@ class Session : public std::enable_shared_from_this<Session> {
     std::deque<std::string> outbox_;
     bool writing_ = false;
     bool closing_ = false;
-    // An asynchronous reply (stage.sync) is outstanding: the lines after that request wait,
-    // so that replies go out in the order the requests came (API.md).
+    // The call being answered: its id, and whether it was a notification (no reply). Open
+    // until its handler replies.
+    json::value call_id_;
+    bool call_notification_ = false;
+    bool call_open_ = false;
+    // A call's reply is outstanding after its handler returned (stage.sync): the lines after
+    // that request wait, so that replies go out in the order the requests came (API.md).
     bool paused_ = false;
     proto::LineFramer framer_;
 
@@ -113,11 +107,12 @@ class Session : public std::enable_shared_from_this<Session> {
 };
 
 struct ApiServer::Impl {
-    Impl(asio::io_context& io_, const config::Config& cfg_) : io(io_), cfg(cfg_) {}
+    Impl(asio::io_context& io_, const config::Config& cfg_, const proto::MethodRegistry& methods_)
+        : io(io_), cfg(cfg_), methods(methods_) {}
 
     asio::io_context& io;
     const config::Config& cfg;
-    Instrument* instrument = nullptr;
+    const proto::MethodRegistry& methods;
     std::unique_ptr<local_stream::acceptor> unix_acceptor;
     std::unique_ptr<asio::ip::tcp::acceptor> tcp_acceptor;
     std::string socket_path;
@@ -162,28 +157,17 @@ struct ApiServer::Impl {
         else
             s.send(proto::error_line(id, result.error()));
     }
+    // Runs one call from the registry; its reply (none for a notification) is sent when its
+    // handler gives it, at once or later: the session's next lines wait until then.
     // `scratch` is an arena for results that are serialised at once and never kept
     // (status.get); it is reset after each message.
-    // For a method that answers later: `start` is called with the callback that replies (not
-    // to a notification) and then lets the session go on with the lines after the request.
-    // The session is paused before `start`: the reply may come at once, from inside it.
-    template <class Start>
-    void reply_later(Session& s, const json::value& request_id, bool notification, bool& async,
-                     Start&& start) {
-        async = true;
-        s.paused_ = true;
-        auto self = s.shared_from_this();
-        std::function<void(proto::Result<json::object>)> done =
-            [this, self, id = json::value(request_id),
-             notification](proto::Result<json::object> res) {
-                if (!notification) reply(*self, id, std::move(res));
-                asio::post(io, [self] { self->resume(); });
-            };
-        start(std::move(done));
-    }
-    proto::Result<json::object> dispatch(Session& s, const proto::Request& r,
-                                         const json::storage_ptr& scratch, bool notification,
-                                         bool& async);
+    void call(Session& s, const json::value& id, std::string_view method, const json::value& params,
+              bool notification, const json::storage_ptr& scratch);
+    // The reply of the open call of `session`; nothing when the session is gone.
+    void answer(SessionId session, proto::Result<json::object> result);
+    void authenticate(SessionId session, const std::string& given, proto::Reply reply);
+    proto::Result<json::object> subscribe(SessionId session,
+                                          const std::optional<std::vector<std::string>>& names);
 
     // Backing store of that arena: the replies of status.get fit in it, so serving one
     // allocates only its reply line.
@@ -399,19 +383,19 @@ void ApiServer::Impl::sweep() {
     for (const auto& [id, s] : sessions) {
         if (s->closing_ || s->paused_) continue;
         if (s->partial_since_ && now - *s->partial_since_ > line_limit) {
-            to_close.emplace_back(s, fmt::format("a line begun was not ended within {} s",
-                                                 cfg.api.line_timeout_s));
+            to_close.emplace_back(
+                s, fmt::format("a line begun was not ended within {} s", cfg.api.line_timeout_s));
         } else if (s->tcp() && !s->authenticated_ && !s->all_events_ && s->events_.empty() &&
                    now - s->last_request_ > idle_limit) {
-            to_close.emplace_back(
-                s, fmt::format("no request for {} s on a read-only TCP session",
-                               cfg.api.tcp_idle_timeout_s));
+            to_close.emplace_back(s, fmt::format("no request for {} s on a read-only TCP session",
+                                                 cfg.api.tcp_idle_timeout_s));
         }
     }
     for (auto& [session, why] : to_close) {
         spdlog::info("api: session {}{}: {}; closing", session->id(),
                      session->peer_.empty() ? "" : " from " + session->peer_, why);
-        session->send_and_close(proto::error_line(nullptr, proto::kInvalidRequest, why + "; closing"));
+        session->send_and_close(
+            proto::error_line(nullptr, proto::kInvalidRequest, why + "; closing"));
     }
     // Forget addresses whose failures and lockout are over.
     for (auto it = auth_failures.begin(); it != auth_failures.end();) {
@@ -437,14 +421,12 @@ RpcError ApiServer::Impl::refuse_token(Session& s, bool locked) {
     const auto now = Session::Clock::now();
     if (locked) {
         ++f.refused_while_locked;
-        return RpcError{proto::kNotPermitted,
-                        fmt::format("too many wrong operator tokens from {}: locked out for {} s",
-                                    s.peer_,
-                                    std::chrono::duration_cast<std::chrono::seconds>(
-                                        f.locked_until - now)
-                                            .count() +
-                                        1),
-                        {}};
+        return RpcError{
+            proto::kNotPermitted,
+            fmt::format(
+                "too many wrong operator tokens from {}: locked out for {} s", s.peer_,
+                std::chrono::duration_cast<std::chrono::seconds>(f.locked_until - now).count() + 1),
+            {}};
     }
     while (!f.recent.empty() && now - f.recent.front() > auth_window) f.recent.pop_front();
     f.recent.push_back(now);
@@ -469,259 +451,120 @@ void ApiServer::Impl::handle_line(Session& s, std::string_view line) {
     }
     if (auto* n = std::get_if<proto::Notification>(&m)) {
         // A notification is executed like a request; JSON-RPC says it gets no answer.
-        proto::Request as_request{nullptr, n->method, n->params};
-        bool async = false;
-        (void)dispatch(s, as_request, scratch, true, async);
+        call(s, nullptr, n->method, n->params, true, scratch);
         return;
     }
     auto* r = std::get_if<proto::Request>(&m);
     if (!r) return;  // responses from clients need no answer
-    bool async = false;
-    auto result = dispatch(s, *r, scratch, false, async);
-    if (!async) reply(s, r->id, std::move(result));
+    call(s, r->id, r->method, r->params, false, scratch);
 }
 
-proto::Result<json::object> ApiServer::Impl::dispatch(Session& s, const proto::Request& r,
-                                                      const json::storage_ptr& scratch,
-                                                      bool notification, bool& async) {
-    const json::value& p = r.params;
-    if (!p.is_null() && !p.is_object()) return proto::invalid_params("params must be an object");
-    Instrument& in = *instrument;
-    const SessionId origin = s.id();
-    if (r.method == "sim.control") {
-        if (!s.operator_role())
-            return RpcError{proto::kNotPermitted, "sim.control needs the operator role", {}};
-        return in.sim_control(p.is_object() ? p.as_object() : json::object{});
-    }
-    const proto::MethodInfo* info = proto::find_method(r.method);
-    if (!info) return RpcError{proto::kMethodNotFound, "unknown method '" + r.method + "'", {}};
-    if (!info->read_only && !s.operator_role())
-        return RpcError{proto::kNotPermitted,
-                        r.method +
-                            " needs the operator role: this TCP session is read-only "
-                            "(session.authenticate with the operator token)",
-                        {}};
-    auto axis_param = [&]() -> proto::Result<std::string> {
-        auto a = proto::get_optional_string(p, "axis");
-        if (!a) return a.error();
-        return a.value().value_or("z");
-    };
-#define LIDAR_CHECK(expr)                                \
-    do {                                                 \
-        if (auto st_ = (expr); !st_) return st_.error(); \
-    } while (false)
-    const std::string& m = r.method;
-    if (m == "version.get") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        json::object o;
-        o["version"] = LIDAR_VERSION;
-        o["api"] = proto::kApiVersion;
-        return o;
-    }
-    if (m == "session.authenticate") {
-        LIDAR_CHECK(proto::check_params(p, m, {"token"}));
-        auto t = proto::get_string(p, "token");
-        if (!t) return t.error();
-        json::object o;
-        if (!s.tcp())
-            return RpcError{proto::kNotPermitted,
-                            "session.authenticate is for TCP sessions: a Unix-socket session "
-                            "already has the operator role",
-                            {}};
-        const auto lock = auth_failures.find(s.peer_);
-        const bool locked =
-            lock != auth_failures.end() && Session::Clock::now() < lock->second.locked_until;
-        if (locked || token.empty() || !same_secret(t.value(), token)) {
-            // Answered late, the session waiting meanwhile: one guess per second per
-            // connection, and a burst from one address locks it out.
-            RpcError refusal = refuse_token(s, locked);
-            reply_later(s, r.id, notification, async, [&](auto done) {
-                auto timer = std::make_shared<asio::steady_timer>(io, auth_failure_delay);
-                timer->async_wait([timer, done, refusal](boost::system::error_code) {
-                    done(refusal);
-                });
-            });
-            return json::object{};
-        }
-        s.authenticated_ = true;
-        o["role"] = "operator";
-        return o;
-    }
-    if (m == "status.get") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.status(scratch);
-    }
-    if (m == "stage.move" || m == "stage.move_relative") {
-        const bool rel = m == "stage.move_relative";
-        const char* key = rel ? "distance_um" : "position_um";
-        LIDAR_CHECK(proto::check_params(p, m, {"axis", key}));
-        auto axis = axis_param();
-        if (!axis) return axis.error();
-        auto v = proto::get_number(p, key);
-        if (!v) return v.error();
-        return in.stage_move(axis.value(), v.value(), rel, origin);
-    }
-    if (m == "stage.halt") {
-        LIDAR_CHECK(proto::check_params(p, m, {"axis"}));
-        auto a = proto::get_optional_string(p, "axis");
-        if (!a) return a.error();
-        return in.stage_halt(a.value());
-    }
-    if (m == "stage.home") {
-        LIDAR_CHECK(proto::check_params(p, m, {"axis"}));
-        auto axis = axis_param();
-        if (!axis) return axis.error();
-        return in.stage_home(axis.value(), origin);
-    }
-    if (m == "stage.sync") {
-        LIDAR_CHECK(proto::check_params(p, m, {"axis", "position_um"}));
-        auto axis = axis_param();
-        if (!axis) return axis.error();
-        auto pos = proto::get_optional_number(p, "position_um");
-        if (!pos) return pos.error();
-        reply_later(s, r.id, notification, async,
-                    [&](auto done) { in.stage_sync(axis.value(), pos.value(), done); });
-        return json::object{};
-    }
-    if (m == "laser.arm") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.laser_arm();
-    }
-    if (m == "laser.disarm") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.laser_disarm();
-    }
-    if (m == "laser.start") {
-        LIDAR_CHECK(proto::check_params(p, m, {"rate_hz"}));
-        auto rate = proto::get_optional_number(p, "rate_hz");
-        if (!rate) return rate.error();
-        return in.laser_start(rate.value());
-    }
-    if (m == "laser.stop") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.laser_stop();
-    }
-    if (m == "acquire.profile") {
-        LIDAR_CHECK(proto::check_params(p, m, {"shots", "record"}));
-        auto shots = proto::get_optional_integer(p, "shots", 1, 10'000'000);
-        if (!shots) return shots.error();
-        auto record = proto::get_optional_bool(p, "record");
-        if (!record) return record.error();
-        std::optional<std::uint32_t> n;
-        if (shots.value()) n = static_cast<std::uint32_t>(*shots.value());
-        return in.acquire(n, record.value(), origin);
-    }
-    if (m == "focus.calibrate") {
-        LIDAR_CHECK(proto::check_params(
-            p, m, {"positions_um", "shots_per_position", "target", "target_q_um"}));
-        Instrument::CalibrateRequest req;
-        auto pos = proto::get_optional_number_array(p, "positions_um");
-        if (!pos) return pos.error();
-        if (pos.value() && pos.value()->size() < 2)
-            return proto::invalid_params("parameter 'positions_um' needs at least 2 positions");
-        req.positions_um = pos.value();
-        auto shots = proto::get_optional_integer(p, "shots_per_position", 1, 10'000'000);
-        if (!shots) return shots.error();
-        if (shots.value()) req.shots_per_position = static_cast<std::uint32_t>(*shots.value());
-        auto target = proto::get_optional_choice(
-            p, "target", {"infinity", "max-capture", "dynamic-range", "given-q"});
-        if (!target) return target.error();
-        if (target.value()) req.target = parse_target(*target.value());
-        auto q = proto::get_optional_number(p, "target_q_um");
-        if (!q) return q.error();
-        req.target_q_um = q.value();
-        return in.calibrate(req, origin);
-    }
-    if (m == "focus.cancel") {
-        LIDAR_CHECK(proto::check_params(p, m, {"operation"}));
-        auto op = proto::get_optional_operation(p);
-        if (!op) return op.error();
-        return in.cancel(op.value());
-    }
-    if (m == "focus.set_target") {
-        LIDAR_CHECK(proto::check_params(p, m, {"target", "target_q_um"}));
-        auto target = proto::get_optional_choice(
-            p, "target", {"infinity", "max-capture", "dynamic-range", "given-q"});
-        if (!target) return target.error();
-        if (!target.value()) return proto::invalid_params("missing parameter 'target'");
-        auto q = proto::get_optional_number(p, "target_q_um");
-        if (!q) return q.error();
-        return in.set_target(*parse_target(*target.value()), q.value(), origin);
-    }
-    if (m == "focus.history") {
-        LIDAR_CHECK(proto::check_params(p, m, {"limit"}));
-        auto limit = proto::get_optional_integer(p, "limit", 1, 1000);
-        if (!limit) return limit.error();
-        return in.history(static_cast<std::size_t>(limit.value().value_or(20)));
-    }
-    if (m == "monitor.get") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        return in.monitor();
-    }
-    if (m == "model.efficiency") {
-        LIDAR_CHECK(proto::check_params(p, m, {"z_m", "q_um"}));
-        auto z = proto::get_number_array(p, "z_m");
-        if (!z) return z.error();
-        auto q = proto::get_optional_number(p, "q_um");
-        if (!q) return q.error();
-        reply_later(s, r.id, notification, async,
-                    [&](auto done) { in.efficiency(z.value(), q.value(), done); });
-        return json::object{};
-    }
-    if (m == "events.subscribe") {
-        LIDAR_CHECK(proto::check_params(p, m, {"events"}));
-        auto names = proto::get_optional_string_array(p, "events");
-        if (!names) return names.error();
-        // The new set replaces the session's old one ([] unsubscribes); all names are
-        // checked before anything changes.
-        json::array subscribed;
-        if (!names.value()) {
-            s.all_events_ = true;
-            s.events_.clear();
-            for (const auto& n : proto::kNotifications) subscribed.push_back(json::string(n.name));
-        } else {
-            for (const auto& n : *names.value())
-                if (!proto::find_notification(n))
-                    return proto::invalid_params("parameter 'events': unknown notification '" + n +
-                                                 "'");
-            s.all_events_ = false;
-            s.events_.clear();
-            for (const auto& n : *names.value()) {
-                s.events_.insert(n);
-                subscribed.push_back(json::string(n));
-            }
-        }
-        json::object o;
-        o["subscribed"] = std::move(subscribed);
-        return o;
-    }
-    if (m == "fault.clear") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        reply_later(s, r.id, notification, async, [&](auto done) { in.clear_fault(done); });
-        return json::object{};
-    }
-    if (m == "config.get") {
-        LIDAR_CHECK(proto::check_params(p, m, {}));
-        json::object o;
-        o["source"] = cfg.source;
-        o["toml"] = cfg.effective_toml;
-        return o;
-    }
-#undef LIDAR_CHECK
-    return RpcError{
-        proto::kInternalError, "method '" + m + "' is in the table but has no handler", {}};
+void ApiServer::Impl::call(Session& s, const json::value& id, std::string_view method,
+                           const json::value& params, bool notification,
+                           const json::storage_ptr& scratch) {
+    s.call_id_ = id;
+    s.call_notification_ = notification;
+    s.call_open_ = true;
+    const proto::CallContext context{s.id(), s.operator_role(), scratch};
+    // Two words, trivially copyable: std::function holds this callback without allocating.
+    methods.call(method, params, context,
+                 [this, session = s.id()](proto::Result<json::object> result) {
+                     answer(session, std::move(result));
+                 });
+    if (s.call_open_) s.paused_ = true;
 }
 
-ApiServer::ApiServer(asio::io_context& io, const config::Config& config)
-    : impl_(std::make_unique<Impl>(io, config)) {}
+void ApiServer::Impl::answer(SessionId session, proto::Result<json::object> result) {
+    const auto it = sessions.find(session);
+    if (it == sessions.end()) return;
+    Session& s = *it->second;
+    if (!s.call_open_) return;  // a second reply to one call: ignored
+    s.call_open_ = false;
+    if (!s.call_notification_) reply(s, s.call_id_, std::move(result));
+    if (s.paused_) {
+        // Posted, never run from inside the handler: handles the lines that waited.
+        asio::post(io, [self = it->second] { self->resume(); });
+    }
+}
+
+void ApiServer::Impl::authenticate(SessionId session, const std::string& given,
+                                   proto::Reply reply) {
+    const auto it = sessions.find(session);
+    if (it == sessions.end()) {
+        reply(RpcError{proto::kInternalError, fmt::format("no session {}", session), {}});
+        return;
+    }
+    Session& s = *it->second;
+    if (!s.tcp()) {
+        reply(RpcError{proto::kNotPermitted,
+                       "session.authenticate is for TCP sessions: a Unix-socket session "
+                       "already has the operator role",
+                       {}});
+        return;
+    }
+    const auto lock = auth_failures.find(s.peer_);
+    const bool locked =
+        lock != auth_failures.end() && Session::Clock::now() < lock->second.locked_until;
+    if (locked || token.empty() || !same_secret(given, token)) {
+        // Answered late, the session waiting meanwhile: one guess per second per
+        // connection, and a burst from one address locks it out.
+        RpcError refusal = refuse_token(s, locked);
+        auto timer = std::make_shared<asio::steady_timer>(io, auth_failure_delay);
+        timer->async_wait([timer, reply = std::move(reply), refusal = std::move(refusal)](
+                              boost::system::error_code) { reply(refusal); });
+        return;
+    }
+    s.authenticated_ = true;
+    json::object o;
+    o["role"] = "operator";
+    reply(std::move(o));
+}
+
+proto::Result<json::object> ApiServer::Impl::subscribe(
+    SessionId session, const std::optional<std::vector<std::string>>& names) {
+    const auto it = sessions.find(session);
+    if (it == sessions.end())
+        return RpcError{proto::kInternalError, fmt::format("no session {}", session), {}};
+    Session& s = *it->second;
+    // The new set replaces the session's old one ([] unsubscribes); all names are checked
+    // before anything changes.
+    json::array subscribed;
+    if (!names) {
+        s.all_events_ = true;
+        s.events_.clear();
+        for (const auto& n : proto::kNotifications) subscribed.push_back(json::string(n.name));
+    } else {
+        for (const auto& n : *names)
+            if (!proto::find_notification(n))
+                return proto::invalid_params("parameter 'events': unknown notification '" + n +
+                                             "'");
+        s.all_events_ = false;
+        s.events_.clear();
+        for (const auto& n : *names) {
+            s.events_.insert(n);
+            subscribed.push_back(json::string(n));
+        }
+    }
+    json::object o;
+    o["subscribed"] = std::move(subscribed);
+    return o;
+}
+
+ApiServer::ApiServer(asio::io_context& io, const config::Config& config,
+                     const proto::MethodRegistry& methods)
+    : impl_(std::make_unique<Impl>(io, config, methods)) {}
 
 ApiServer::~ApiServer() {
     stop();
 }
 
-void ApiServer::attach(Instrument& instrument) noexcept {
-    instrument_ = &instrument;
-    impl_->instrument = &instrument;
+void ApiServer::authenticate(SessionId session, const std::string& token, proto::Reply reply) {
+    impl_->authenticate(session, token, std::move(reply));
+}
+
+proto::Result<json::object> ApiServer::subscribe(
+    SessionId session, const std::optional<std::vector<std::string>>& events) {
+    return impl_->subscribe(session, events);
 }
 
 std::string read_operator_token(const std::string& path) {
@@ -736,10 +579,10 @@ std::string read_operator_token(const std::string& path) {
         throw std::runtime_error("api: operator token file " + path + ": cannot stat it");
     // A secret that every local user can read (0644, 0666) protects nothing.
     if ((st.st_mode & (S_IROTH | S_IWOTH)) != 0)
-        throw std::runtime_error(fmt::format(
-            "api: operator token file {} has mode {:04o}: others may read or write it; "
-            "chmod 0600 (or 0640 for the service's group)",
-            path, st.st_mode & 07777U));
+        throw std::runtime_error(
+            fmt::format("api: operator token file {} has mode {:04o}: others may read or write it; "
+                        "chmod 0600 (or 0640 for the service's group)",
+                        path, st.st_mode & 07777U));
     std::string token = text.substr(0, text.find('\n'));
     while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
     if (token.size() < 16)
@@ -791,7 +634,8 @@ void ApiServer::start() {
     impl_->sweep();
     spdlog::info("api: listening on {}", api.unix_socket);
     if (api.tcp_enabled) {
-        if (!api.operator_token_file.empty()) impl_->token = read_operator_token(api.operator_token_file);
+        if (!api.operator_token_file.empty())
+            impl_->token = read_operator_token(api.operator_token_file);
         try {
             const auto address = asio::ip::make_address(api.tcp_address);
             impl_->tcp_acceptor = std::make_unique<asio::ip::tcp::acceptor>(

@@ -7,15 +7,23 @@
 // connection), maximum clients, per-client queue of outgoing messages (a subscriber that
 // falls that far behind is dropped with a logged reason, never allowed to stall the loop).
 //
+// Dispatch: every request is answered from a proto::MethodRegistry (methods.hpp binds the
+// daemon's methods): unknown methods, the role of read-only TCP sessions and the parameters
+// are checked there before a handler runs; a reply given later holds back the session's next
+// lines, so that replies go out in the order of the requests.
+//
 // Threading: everything runs on the daemon's event loop. start() throws
 // std::runtime_error naming the endpoint when it cannot listen.
 #include <boost/asio/io_context.hpp>
 #include <boost/json/object.hpp>
 #include <cstddef>
 #include <lidar/config/config.hpp>
+#include <lidar/proto/registry.hpp>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "instrument.hpp"
 
@@ -28,7 +36,10 @@ std::string read_operator_token(const std::string& path);
 
 class ApiServer {
   public:
-    ApiServer(boost::asio::io_context& io, const config::Config& config);
+    // Serves the methods of `methods`, which must outlive the server; they may be added to
+    // until start().
+    ApiServer(boost::asio::io_context& io, const config::Config& config,
+              const proto::MethodRegistry& methods);
     ~ApiServer();
     ApiServer(const ApiServer&) = delete;
     ApiServer& operator=(const ApiServer&) = delete;
@@ -42,14 +53,21 @@ class ApiServer {
     // Delivers a notification to `origin` and to every session subscribed to `method`.
     void broadcast(std::string_view method, const boost::json::object& params, SessionId origin);
     [[nodiscard]] std::size_t sessions() const noexcept;
-    // The instrument the methods act on; set before start().
-    void attach(Instrument& instrument) noexcept;
+
+    // The session methods (API.md), for the handlers that methods.cpp binds.
+    // session.authenticate: gives TCP session `session` the operator role when `token` is the
+    // operator token. -32002 on a Unix session; a wrong token, or any token from an address
+    // locked out after a burst of wrong ones, is answered -32002 after a second.
+    void authenticate(SessionId session, const std::string& token, proto::Reply reply);
+    // events.subscribe: the notifications `session` receives from now on, replacing its
+    // former choice: all for nullopt, none for []. -32602 naming an unknown notification.
+    proto::Result<boost::json::object> subscribe(
+        SessionId session, const std::optional<std::vector<std::string>>& events);
 
     struct Impl;
 
   private:
     std::unique_ptr<Impl> impl_;
-    Instrument* instrument_ = nullptr;
 };
 
 }  // namespace lidar::daemon

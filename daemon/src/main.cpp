@@ -23,10 +23,12 @@
 #include <cstdlib>
 #include <iostream>
 #include <lidar/config/config.hpp>
+#include <lidar/proto/registry.hpp>
 #include <thread>
 
 #include "api_server.hpp"
 #include "instrument.hpp"
+#include "methods.hpp"
 #include "persistence.hpp"
 
 #ifndef LIDAR_VERSION
@@ -176,7 +178,9 @@ int main(int argc, char** argv) {
         spdlog::critical("state: {}", e.what());
         return 1;
     }
-    lidar::daemon::ApiServer api(io, cfg);
+    // The methods the server answers: bound below, once the instrument exists.
+    lidar::proto::MethodRegistry methods;
+    lidar::daemon::ApiServer api(io, cfg, methods);
     std::unique_ptr<lidar::daemon::Instrument> instrument;
     try {
         instrument = std::make_unique<lidar::daemon::Instrument>(
@@ -188,7 +192,7 @@ int main(int argc, char** argv) {
         spdlog::critical("devices: {}", e.what());
         return 1;
     }
-    api.attach(*instrument);
+    lidar::daemon::register_methods(methods, api, *instrument, cfg);
 
     // Heartbeat of the event loop, read by the watchdog thread; systemd's watchdog is fed
     // from the same timer, so a stalled loop also stops feeding it.

@@ -1,11 +1,15 @@
-# daemon_unit_tests: the daemon's core library (Licel raw data files, state directory).
+# daemon_unit_tests: the daemon's core library (Licel raw data files, state directory) and
+# its method registry, built as main() builds it, against proto/API.md.
 add_executable(daemon_unit_tests
   licel_file_test.cpp
   persistence_test.cpp
   disk_writer_test.cpp
+  methods_test.cpp
 )
 target_link_libraries(daemon_unit_tests PRIVATE lidar_daemon_core
                       GTest::gmock GTest::gtest_main)
+target_compile_definitions(daemon_unit_tests PRIVATE
+  LIDAR_PROTO_API_MD="${PROJECT_SOURCE_DIR}/proto/API.md" LIDAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 lidar_set_warnings(daemon_unit_tests)
 gtest_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 

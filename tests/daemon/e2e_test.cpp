@@ -157,7 +157,14 @@ TEST(Daemon, MalformedUnknownAndOversizedRequestsGetTheirErrorsAndOthersAreServe
     EXPECT_EQ(error_code(c.call("no.such.method")), -32601);
     json::object bad;
     bad["position_um"] = "far";
-    EXPECT_EQ(error_code(c.call("stage.move", bad)), -32602);
+    const auto refused = c.call("stage.move", bad);
+    EXPECT_EQ(error_code(refused), -32602);
+    EXPECT_EQ(refused.at("error").at("message").as_string(),
+              "parameter 'position_um' must be a number, got string");
+    json::object misspelt;
+    misspelt["positon_um"] = 10.0;
+    EXPECT_EQ(c.call("stage.move", misspelt).at("error").at("message").as_string(),
+              "unknown parameter 'positon_um' (stage.move takes: axis, position_um)");
     EXPECT_TRUE(c.call("status.get").contains("result"));  // the connection stays usable
     Client big(d.socket());
     big.send_raw(std::string(8000, 'x'));
@@ -188,6 +195,9 @@ TEST(Daemon, TcpWithoutTheTokenCannotMoveOrFire) {
     EXPECT_EQ(error_code(t.call("stage.move", move)), -32002);
     EXPECT_EQ(error_code(t.call("laser.arm")), -32002);
     EXPECT_EQ(error_code(t.call("laser.start")), -32002);
+    json::object sim_status;
+    sim_status["action"] = "status";
+    EXPECT_EQ(error_code(t.call("sim.control", sim_status)), -32002);
     json::object wrong;
     wrong["token"] = "not-the-token-at-all";
     EXPECT_EQ(error_code(t.call("session.authenticate", wrong)), -32002);
