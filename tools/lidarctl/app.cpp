@@ -1,5 +1,5 @@
-// lidarctl's commands (app.hpp): the command table, the parameters each command sends, how
-// long operations are awaited and how results are printed.
+// lidarctl's commands (app.hpp): the command table (commands.hpp), the parameters each
+// command sends, how long operations are awaited and how results are printed.
 #include "app.hpp"
 
 #include <unistd.h>
@@ -12,9 +12,11 @@
 #include <lidar/proto/message.hpp>
 #include <lidar/proto/methods.hpp>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "commands.hpp"
 #include "connection.hpp"
 #include "errors.hpp"
 #include "options.hpp"
@@ -29,8 +31,6 @@ namespace {
 
 namespace json = boost::json;
 
-constexpr auto kTargets =
-    std::to_array<std::string_view>({"infinity", "max-capture", "dynamic-range", "given-q"});
 constexpr double kDefaultTimeoutS = 10.0;
 
 // ----------------------------------------------------------------------------------------
@@ -182,10 +182,13 @@ void print_status(std::FILE* out, const json::value& s) {
         print_line(out, "disk:         " + num(pending, 0) + " file writes pending");
 }
 
+}  // namespace
+
 // ----------------------------------------------------------------------------------------
 // Commands.
 
 struct Context {
+    const Command& command;
     const CommandLine& line;
     std::vector<std::string_view> args;  // the command's positional arguments
     std::FILE* out;
@@ -218,13 +221,74 @@ struct Context {
     void print_json(const json::value& v) const {
         std::fprintf(out, "%s\n", proto::to_json(v).c_str());
     }
+    /// The params of the command's method: every binding given, in the table's order.
+    /// Throws UsageError naming the option or argument whose text is not a valid value.
+    [[nodiscard]] json::object params() const {
+        json::object p;
+        for (const Binding& b : command.bindings) {
+            if (!b.source.empty()) put(p, b);
+        }
+        return p;
+    }
+    /// Sets the parameter that `source` (an option or argument of the command) binds, when
+    /// it is given.
+    void put(json::object& p, std::string_view source) const {
+        for (const Binding& b : command.bindings) {
+            if (b.source == source) return put(p, b);
+        }
+        throw std::logic_error(std::string(command.name) + ": nothing bound to " +
+                               std::string(source));
+    }
+
+  private:
+    void put(json::object& p, const Binding& b) const;
 };
 
-json::object axis_param(const Context& c) {
-    json::object p;
-    if (auto a = c.option("--axis")) p["axis"] = *a;
-    return p;
+void Context::put(json::object& p, const Binding& b) const {
+    std::optional<std::string_view> given;
+    if (b.is_option()) {
+        if (b.kind == ValueKind::off) {
+            if (line.given(b.source)) p[b.param] = false;
+            return;
+        }
+        given = option(b.source);
+    } else {
+        std::size_t index = 0;  // among the command's positional arguments
+        for (const Binding& other : command.bindings) {
+            if (&other == &b) break;
+            if (!other.source.empty() && !other.is_option()) ++index;
+        }
+        if (b.kind == ValueKind::texts) {
+            if (index >= args.size()) return;
+            json::array items;
+            for (std::size_t i = index; i < args.size(); ++i) items.emplace_back(args[i]);
+            p[b.param] = std::move(items);
+            return;
+        }
+        if (index < args.size()) given = args[index];
+    }
+    if (!given) return;
+    switch (b.kind) {
+        case ValueKind::text:
+            p[b.param] = *given;
+            break;
+        case ValueKind::number:
+            p[b.param] = parse_number(b.source, *given);
+            break;
+        case ValueKind::count:
+            p[b.param] = parse_positive_count(b.source, *given);
+            break;
+        case ValueKind::numbers:
+            p[b.param] = json::value_from(parse_number_list(b.source, *given));
+            break;
+        case ValueKind::texts:
+        case ValueKind::off:
+            throw std::logic_error(std::string(command.name) + ": " + std::string(b.source) +
+                                   " cannot take that kind of value");
+    }
 }
+
+namespace {
 
 /// What the daemon's long operation ended with: the completion notification's params.
 json::value wait_for_end(Context& c, Client& client, const json::value& operation,
@@ -267,15 +331,15 @@ json::value wait_for_end(Context& c, Client& client, const json::value& operatio
     }
 }
 
-/// Starts a long operation: subscribes, sends, and (unless --no-wait) waits for its end.
-/// Returns the completion's params, or null with --no-wait (the id has been printed).
-json::value run_operation(Context& c, std::string_view method, json::object params,
-                          const std::string& what, std::string_view stop_hint) {
-    const proto::MethodInfo* info = proto::find_method(method);
+/// Starts the command's long operation: subscribes, sends, and (unless --no-wait) waits for
+/// its end. Returns the completion's params, or null with --no-wait (the id has been printed).
+json::value run_operation(Context& c, json::object params, const std::string& what,
+                          std::string_view stop_hint) {
+    const std::string_view method = c.command.method;
     auto client = c.connect();
     if (!c.no_wait) {
         json::array events;
-        if (info->completion == proto::Completion::move_done) {
+        if (c.command.completion == proto::Completion::move_done) {
             events = {"stage.move_done", "fault"};
         } else {
             events = {"operation.progress", "operation.done", "fault"};
@@ -293,7 +357,7 @@ json::value run_operation(Context& c, std::string_view method, json::object para
         }
         return nullptr;
     }
-    return wait_for_end(c, *client, operation, info->completion, what, stop_hint);
+    return wait_for_end(c, *client, operation, c.command.completion, what, stop_hint);
 }
 
 /// The result of an operation.done, or Failure with its error.
@@ -330,8 +394,13 @@ int finish_move(Context& c, const json::value& done) {
     return kExitOk;
 }
 
+/// Calls the command's method with its params and returns the reply's result.
+json::value call(const Context& c, json::object params) {
+    return c.connect()->call_ok(c.command.method, std::move(params));
+}
+
 int cmd_status(Context& c) {
-    const json::value r = c.connect()->call_ok("status.get", json::object{});
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -341,7 +410,7 @@ int cmd_status(Context& c) {
 }
 
 int cmd_version(Context& c) {
-    const json::value r = c.connect()->call_ok("version.get", json::object{});
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -362,32 +431,30 @@ std::string axis_name(const Context& c) {
 }
 
 int cmd_stage_move(Context& c) {
+    json::object p = c.params();
     const double position_um = parse_number("POS_UM", c.args.at(0));
-    json::object p = axis_param(c);
-    p["position_um"] = position_um;
     return finish_move(
-        c, run_operation(c, "stage.move", std::move(p),
+        c, run_operation(c, std::move(p),
                          "moving " + axis_name(c) + " to " + fixed(position_um, 3) + " um",
                          "lidarctl stage halt"));
 }
 
 int cmd_stage_move_relative(Context& c) {
+    json::object p = c.params();
     const double distance_um = parse_number("DIST_UM", c.args.at(0));
-    json::object p = axis_param(c);
-    p["distance_um"] = distance_um;
     return finish_move(
-        c, run_operation(c, "stage.move_relative", std::move(p),
+        c, run_operation(c, std::move(p),
                          "moving " + axis_name(c) + " by " + fixed(distance_um, 3) + " um",
                          "lidarctl stage halt"));
 }
 
 int cmd_stage_home(Context& c) {
-    return finish_move(c, run_operation(c, "stage.home", axis_param(c), "homing " + axis_name(c),
-                                        "lidarctl stage halt"));
+    return finish_move(
+        c, run_operation(c, c.params(), "homing " + axis_name(c), "lidarctl stage halt"));
 }
 
 int cmd_stage_halt(Context& c) {
-    const json::value r = c.connect()->call_ok("stage.halt", axis_param(c));
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -397,9 +464,7 @@ int cmd_stage_halt(Context& c) {
 }
 
 int cmd_stage_sync(Context& c) {
-    json::object p = axis_param(c);
-    if (!c.args.empty()) p["position_um"] = parse_number("POS_UM", c.args[0]);
-    const json::value r = c.connect()->call_ok("stage.sync", std::move(p));
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -409,8 +474,8 @@ int cmd_stage_sync(Context& c) {
     return kExitOk;
 }
 
-int laser_command(Context& c, std::string_view method, json::object params) {
-    const json::value r = c.connect()->call_ok(method, std::move(params));
+int laser_command(Context& c, json::object params) {
+    const json::value r = call(c, std::move(params));
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -419,33 +484,20 @@ int laser_command(Context& c, std::string_view method, json::object params) {
     return kExitOk;
 }
 
-int cmd_laser_arm(Context& c) {
-    return laser_command(c, "laser.arm", {});
-}
-int cmd_laser_disarm(Context& c) {
-    return laser_command(c, "laser.disarm", {});
-}
-int cmd_laser_stop(Context& c) {
-    return laser_command(c, "laser.stop", {});
+int cmd_laser(Context& c) {
+    return laser_command(c, c.params());
 }
 int cmd_laser_start(Context& c) {
-    json::object p;
     if (auto r = c.option("--rate")) {
-        const double rate_hz = parse_number("--rate", *r);
-        if (!(rate_hz > 0.0)) throw UsageError("--rate: must be > 0");
-        p["rate_hz"] = rate_hz;
+        if (!(parse_number("--rate", *r) > 0.0)) throw UsageError("--rate: must be > 0");
     }
-    return laser_command(c, "laser.start", std::move(p));
+    return laser_command(c, c.params());
 }
 
 int cmd_acquire(Context& c) {
-    json::object p;
-    if (auto s = c.option("--shots")) p["shots"] = parse_positive_count("--shots", *s);
-    if (c.line.given("--no-record")) p["record"] = false;
-    const json::value done =
-        run_operation(c, "acquire.profile", std::move(p), "acquiring", "lidarctl focus cancel");
+    const json::value done = run_operation(c, c.params(), "acquiring", "lidarctl focus cancel");
     if (done.is_null()) return kExitOk;
-    const json::value r = done_result("acquire.profile", done);
+    const json::value r = done_result(c.command.method, done);
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -460,36 +512,32 @@ int cmd_acquire(Context& c) {
     return kExitOk;
 }
 
-void add_target(const Context& c, json::object& p, std::optional<std::string_view> target) {
-    if (target) {
-        if (std::find(kTargets.begin(), kTargets.end(), *target) == kTargets.end()) {
-            throw UsageError("focus target '" + std::string(*target) +
-                             "' is not one of infinity, max-capture, dynamic-range, given-q");
-        }
-        p["target"] = *target;
+/// A target mode that lidar-focusd knows, and --target-q-um given exactly when it needs one.
+void check_target(const Context& c, std::optional<std::string_view> target) {
+    const auto modes = target_modes();
+    if (target && std::find(modes.begin(), modes.end(), *target) == modes.end()) {
+        throw UsageError("focus target '" + std::string(*target) +
+                         "' is not one of infinity, max-capture, dynamic-range, given-q");
     }
-    if (auto q = c.option("--target-q-um")) {
-        if (target && *target != "given-q") {
-            throw UsageError("--target-q-um: only for the given-q target");
-        }
-        p["target_q_um"] = parse_number("--target-q-um", *q);
-    } else if (target && *target == "given-q") {
+    const bool q = c.option("--target-q-um").has_value();
+    if (q && target && *target != "given-q") {
+        throw UsageError("--target-q-um: only for the given-q target");
+    }
+    if (!q && target && *target == "given-q") {
         throw UsageError("--target-q-um: required by the given-q target");
     }
 }
 
 int cmd_focus_calibrate(Context& c) {
     json::object p;
-    if (auto s = c.option("--positions")) {
-        const std::vector<double> positions = parse_number_list("--positions", *s);
-        p["positions_um"] = json::value_from(positions);
-    }
-    if (auto s = c.option("--shots")) p["shots_per_position"] = parse_positive_count("--shots", *s);
-    add_target(c, p, c.option("--target"));
-    const json::value done =
-        run_operation(c, "focus.calibrate", std::move(p), "calibrating", "lidarctl focus cancel");
+    c.put(p, "--positions");
+    c.put(p, "--shots");
+    check_target(c, c.option("--target"));
+    c.put(p, "--target");
+    c.put(p, "--target-q-um");
+    const json::value done = run_operation(c, std::move(p), "calibrating", "lidarctl focus cancel");
     if (done.is_null()) return kExitOk;
-    const json::value r = done_result("focus.calibrate", done);
+    const json::value r = done_result(c.command.method, done);
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -502,7 +550,7 @@ int cmd_focus_calibrate(Context& c) {
 }
 
 int cmd_focus_cancel(Context& c) {
-    const json::value r = c.connect()->call_ok("focus.cancel", json::object{});
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -513,12 +561,14 @@ int cmd_focus_cancel(Context& c) {
 
 int cmd_focus_set_target(Context& c) {
     json::object p;
-    add_target(c, p, c.args.at(0));
+    check_target(c, c.args.at(0));
+    c.put(p, "MODE");
+    c.put(p, "--target-q-um");
     const json::value done =
-        run_operation(c, "focus.set_target", std::move(p),
-                      "moving to the " + std::string(c.args[0]) + " target", "lidarctl stage halt");
+        run_operation(c, std::move(p), "moving to the " + std::string(c.args[0]) + " target",
+                      "lidarctl stage halt");
     if (done.is_null()) return kExitOk;
-    const json::value r = done_result("focus.set_target", done);
+    const json::value r = done_result(c.command.method, done);
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -532,9 +582,7 @@ int cmd_focus_set_target(Context& c) {
 }
 
 int cmd_focus_history(Context& c) {
-    json::object p;
-    if (auto l = c.option("--limit")) p["limit"] = parse_positive_count("--limit", *l);
-    const json::value r = c.connect()->call_ok("focus.history", std::move(p));
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -560,7 +608,7 @@ int cmd_focus_history(Context& c) {
 }
 
 int cmd_monitor(Context& c) {
-    const json::value r = c.connect()->call_ok("monitor.get", json::object{});
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -587,12 +635,8 @@ int cmd_monitor(Context& c) {
 }
 
 int cmd_model_efficiency(Context& c) {
-    const auto z = c.option("--z");
-    if (!z) throw UsageError("--z: required (ranges in metres, Z1,Z2,...)");
-    json::object p;
-    p["z_m"] = json::value_from(parse_number_list("--z", *z));
-    if (auto q = c.option("--q-um")) p["q_um"] = parse_number("--q-um", *q);
-    const json::value r = c.connect()->call_ok("model.efficiency", std::move(p));
+    if (!c.option("--z")) throw UsageError("--z: required (ranges in metres, Z1,Z2,...)");
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -614,13 +658,7 @@ int cmd_model_efficiency(Context& c) {
 
 int cmd_events(Context& c) {
     auto client = c.connect();
-    json::object p;
-    if (!c.args.empty()) {
-        json::array names;
-        for (const std::string_view a : c.args) names.emplace_back(a);
-        p["events"] = std::move(names);
-    }
-    const json::value r = client->call_ok("events.subscribe", std::move(p));
+    const json::value r = client->call_ok(c.command.method, c.params());
     if (!c.json_output) {
         std::string names;
         if (member(r, "subscribed").is_array()) {
@@ -647,7 +685,7 @@ int cmd_events(Context& c) {
 }
 
 int cmd_fault_clear(Context& c) {
-    const json::value r = c.connect()->call_ok("fault.clear", json::object{});
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
     } else {
@@ -657,7 +695,7 @@ int cmd_fault_clear(Context& c) {
 }
 
 int cmd_config(Context& c) {
-    const json::value r = c.connect()->call_ok("config.get", json::object{});
+    const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
         return kExitOk;
@@ -670,89 +708,140 @@ int cmd_config(Context& c) {
     return kExitOk;
 }
 
-struct Command {
-    std::string_view name;
-    std::string_view usage;  ///< arguments and options after the name
-    std::size_t min_args;
-    std::size_t max_args;
-    std::array<std::string_view, 4> options;
-    std::string_view summary;
-    int (*run)(Context&);
-};
-
 constexpr std::size_t kMany = 1000;
 
+using proto::Completion;
+using V = ValueKind;
+
+constexpr Binding kAxis{"--axis", "axis", V::text};
+
 constexpr auto kCommands = std::to_array<Command>({
-    {"status", "", 0, 0, {}, "instrument state and devices", cmd_status},
-    {"version", "", 0, 0, {}, "lidarctl and daemon versions", cmd_version},
-    {"stage move",
-     "POS_UM [--axis A]",
-     1,
-     1,
-     {"--axis"},
-     "move to a position (um)",
-     cmd_stage_move},
-    {"stage move-relative",
-     "DIST_UM [--axis A]",
-     1,
-     1,
-     {"--axis"},
-     "move by a distance (um)",
-     cmd_stage_move_relative},
-    {"stage halt",
-     "[--axis A]",
-     0,
-     0,
-     {"--axis"},
-     "stop an axis (all axes without --axis)",
-     cmd_stage_halt},
-    {"stage home", "[--axis A]", 0, 0, {"--axis"}, "home an axis", cmd_stage_home},
-    {"stage sync",
-     "[POS_UM] [--axis A]",
-     0,
-     1,
-     {"--axis"},
-     "trust the reported position (or declare POS_UM)",
-     cmd_stage_sync},
-    {"laser arm", "", 0, 0, {}, "arm the trigger", cmd_laser_arm},
-    {"laser disarm", "", 0, 0, {}, "stop and disarm the trigger", cmd_laser_disarm},
-    {"laser start", "[--rate HZ]", 0, 0, {"--rate"}, "start the pulse train", cmd_laser_start},
-    {"laser stop", "", 0, 0, {}, "stop the pulse train", cmd_laser_stop},
-    {"acquire",
-     "[--shots N] [--no-record]",
-     0,
-     0,
-     {"--shots", "--no-record"},
-     "acquire one profile",
-     cmd_acquire},
-    {"focus calibrate",
-     "[--positions A,B,C] [--shots N] [--target MODE] [--target-q-um Q]",
-     0,
-     0,
-     {"--positions", "--shots", "--target", "--target-q-um"},
-     "calibrate the focus",
-     cmd_focus_calibrate},
-    {"focus cancel", "", 0, 0, {}, "cancel the running operation", cmd_focus_cancel},
-    {"focus set-target",
-     "MODE [--target-q-um Q]",
-     1,
-     1,
-     {"--target-q-um"},
-     "move to another target using the last calibration",
-     cmd_focus_set_target},
-    {"focus history", "[--limit N]", 0, 0, {"--limit"}, "past calibrations", cmd_focus_history},
-    {"monitor", "", 0, 0, {}, "misalignment monitor", cmd_monitor},
-    {"model efficiency",
-     "--z Z1,Z2,... [--q-um Q]",
-     0,
-     0,
-     {"--z", "--q-um"},
-     "capture efficiency eta(z)",
-     cmd_model_efficiency},
-    {"events", "[NAME...]", 0, kMany, {}, "print notifications until interrupted", cmd_events},
-    {"fault clear", "", 0, 0, {}, "clear a latched fault", cmd_fault_clear},
-    {"config", "", 0, 0, {}, "the daemon's configuration (TOML)", cmd_config},
+    {.name = "status",
+     .method = "status.get",
+     .summary = "instrument state and devices",
+     .run = cmd_status},
+    {.name = "version",
+     .method = "version.get",
+     .summary = "lidarctl and daemon versions",
+     .run = cmd_version},
+    {.name = "stage move",
+     .usage = "POS_UM [--axis A]",
+     .min_args = 1,
+     .max_args = 1,
+     .method = "stage.move",
+     .completion = Completion::move_done,
+     .bindings = {kAxis, {"POS_UM", "position_um", V::number}},
+     .summary = "move to a position (um)",
+     .run = cmd_stage_move},
+    {.name = "stage move-relative",
+     .usage = "DIST_UM [--axis A]",
+     .min_args = 1,
+     .max_args = 1,
+     .method = "stage.move_relative",
+     .completion = Completion::move_done,
+     .bindings = {kAxis, {"DIST_UM", "distance_um", V::number}},
+     .summary = "move by a distance (um)",
+     .run = cmd_stage_move_relative},
+    {.name = "stage halt",
+     .usage = "[--axis A]",
+     .method = "stage.halt",
+     .bindings = {kAxis},
+     .summary = "stop an axis (all axes without --axis)",
+     .run = cmd_stage_halt},
+    {.name = "stage home",
+     .usage = "[--axis A]",
+     .method = "stage.home",
+     .completion = Completion::move_done,
+     .bindings = {kAxis},
+     .summary = "home an axis",
+     .run = cmd_stage_home},
+    {.name = "stage sync",
+     .usage = "[POS_UM] [--axis A]",
+     .max_args = 1,
+     .method = "stage.sync",
+     .bindings = {kAxis, {"POS_UM", "position_um", V::number}},
+     .summary = "trust the reported position (or declare POS_UM)",
+     .run = cmd_stage_sync},
+    {.name = "laser arm", .method = "laser.arm", .summary = "arm the trigger", .run = cmd_laser},
+    {.name = "laser disarm",
+     .method = "laser.disarm",
+     .summary = "stop and disarm the trigger",
+     .run = cmd_laser},
+    {.name = "laser start",
+     .usage = "[--rate HZ]",
+     .method = "laser.start",
+     .bindings = {{{"--rate", "rate_hz", V::number}}},
+     .summary = "start the pulse train",
+     .run = cmd_laser_start},
+    {.name = "laser stop",
+     .method = "laser.stop",
+     .summary = "stop the pulse train",
+     .run = cmd_laser},
+    {.name = "acquire",
+     .usage = "[--shots N] [--no-record]",
+     .method = "acquire.profile",
+     .completion = Completion::operation_done,
+     .bindings = {{{"--shots", "shots", V::count}, {"--no-record", "record", V::off}}},
+     .summary = "acquire one profile",
+     .run = cmd_acquire},
+    {.name = "focus calibrate",
+     .usage = "[--positions A,B,C] [--shots N] [--target MODE] [--target-q-um Q]",
+     .method = "focus.calibrate",
+     .completion = Completion::operation_done,
+     .bindings = {{{"--positions", "positions_um", V::numbers},
+                   {"--shots", "shots_per_position", V::count},
+                   {"--target", "target", V::text},
+                   {"--target-q-um", "target_q_um", V::number}}},
+     .summary = "calibrate the focus",
+     .run = cmd_focus_calibrate},
+    {.name = "focus cancel",
+     .method = "focus.cancel",
+     .summary = "cancel the running operation",
+     .run = cmd_focus_cancel},
+    {.name = "focus set-target",
+     .usage = "MODE [--target-q-um Q]",
+     .min_args = 1,
+     .max_args = 1,
+     .method = "focus.set_target",
+     .completion = Completion::operation_done,
+     .bindings = {{{"MODE", "target", V::text}, {"--target-q-um", "target_q_um", V::number}}},
+     .summary = "move to another target using the last calibration",
+     .run = cmd_focus_set_target},
+    {.name = "focus history",
+     .usage = "[--limit N]",
+     .method = "focus.history",
+     .bindings = {{{"--limit", "limit", V::count}}},
+     .summary = "past calibrations",
+     .run = cmd_focus_history},
+    {.name = "monitor",
+     .method = "monitor.get",
+     .summary = "misalignment monitor",
+     .run = cmd_monitor},
+    {.name = "model efficiency",
+     .usage = "--z Z1,Z2,... [--q-um Q]",
+     .method = "model.efficiency",
+     .bindings = {{{"--z", "z_m", V::numbers}, {"--q-um", "q_um", V::number}}},
+     .summary = "capture efficiency eta(z)",
+     .run = cmd_model_efficiency},
+    {.name = "events",
+     .usage = "[NAME...]",
+     .max_args = kMany,
+     .method = "events.subscribe",
+     .bindings = {{{"NAME", "events", V::texts}}},
+     .summary = "print notifications until interrupted",
+     .run = cmd_events},
+    {.name = "fault clear",
+     .method = "fault.clear",
+     .summary = "clear a latched fault",
+     .run = cmd_fault_clear},
+    {.name = "config",
+     .method = "config.get",
+     .summary = "the daemon's configuration (TOML)",
+     .run = cmd_config},
 });
+
+constexpr auto kTargetModes =
+    std::to_array<std::string_view>({"infinity", "max-capture", "dynamic-range", "given-q"});
 
 void print_help(std::FILE* out) {
     std::fprintf(out, "usage: lidarctl [OPTIONS] COMMAND [ARGS]\n\ncommands:\n");
@@ -821,8 +910,8 @@ int run_checked(std::span<const std::string_view> args, const char* socket_from_
     const Command& command = find_command(line.words(), used);
     for (const std::string_view name : line.given_names()) {
         if (is_global_option(name)) continue;
-        if (std::find(command.options.begin(), command.options.end(), name) ==
-            command.options.end()) {
+        if (std::none_of(command.bindings.begin(), command.bindings.end(),
+                         [&](const Binding& b) { return b.is_option() && b.source == name; })) {
             throw UsageError(std::string(name) + ": not an option of '" +
                              std::string(command.name) + "'");
         }
@@ -853,6 +942,7 @@ int run_checked(std::span<const std::string_view> args, const char* socket_from_
         throw UsageError("--token-file: only with --tcp (Unix socket sessions have full control)");
     }
     Context context{
+        command,
         line,
         std::move(rest),
         out,
@@ -866,6 +956,14 @@ int run_checked(std::span<const std::string_view> args, const char* socket_from_
 }
 
 }  // namespace
+
+std::span<const Command> commands() {
+    return kCommands;
+}
+
+std::span<const std::string_view> target_modes() {
+    return kTargetModes;
+}
 
 int run(std::span<const std::string_view> args, const char* socket_from_environment, std::FILE* out,
         std::FILE* err) noexcept {
