@@ -1,6 +1,6 @@
 # lidar::proto - the socket API of lidar-focusd: JSON-RPC 2.0 messages, one per line
-# (codec, typed parameter access, line framer), the method table that API.md documents and
-# the method registry that methods are bound in and dispatched from.
+# (codec, typed parameter access, line framer), the notification table that API.md documents
+# and the method registry that the daemon binds its methods in and dispatches from.
 # Boost.JSON is used header-only; its implementation is compiled once, in src/json_impl.cpp,
 # and every target that links lidar::proto uses that copy.
 add_library(lidar_proto

@@ -1,5 +1,6 @@
-# proto_tests: the JSON-RPC codec, parameter helpers, line framer, method table and method
-# registry of lidar::proto; the table is compared with the headings of proto/API.md.
+# proto_tests: the JSON-RPC codec, parameter helpers, line framer, notification table and
+# method registry of lidar::proto; the table is compared with the headings of proto/API.md
+# (the daemon's methods are compared with it in tests/daemon).
 add_executable(proto_tests
   codec_test.cpp
   params_test.cpp
