@@ -88,13 +88,6 @@ Instrument::Instrument(const config::Config& config, asio::io_context& io, Emit 
       monitor_(config.monitor.options) {
     const drivers::Post post = [&io](drivers::Handler h) { asio::post(io, std::move(h)); };
     dev_ = std::make_unique<Devices>(build_devices(cfg_, post));
-    for (auto& [name, backend] : dev_->backends) {
-        drivers::HostFaults host;
-        host.set_disk_delay = [this](double s) { disk_.inject(s, disk_.injected_full()); };
-        host.set_disk_full = [this](bool full) { disk_.inject(disk_.injected_delay_s(), full); };
-        host.stall_loop = [](std::chrono::milliseconds ms) { std::this_thread::sleep_for(ms); };
-        backend->register_methods(backend_methods_, std::move(host));
-    }
 
     dev_->trigger->set_listener([this](const drivers::TriggerEvent& e) {
         using K = drivers::TriggerEvent::Kind;
@@ -532,13 +525,14 @@ std::optional<RpcError> Instrument::check_scan(const std::vector<double>& positi
     return std::nullopt;
 }
 
-proto::Result<json::object> Instrument::sim_control(const json::object& params) {
-    const proto::MethodSpec* m = backend_methods_.find("sim.control");
-    if (m == nullptr)
-        return rpc(proto::kMethodNotFound, "sim.* methods exist only on simulated hardware");
-    std::optional<proto::Result<json::object>> result;
-    m->handler(params, {}, [&result](proto::Result<json::object> r) { result = std::move(r); });
-    return std::move(*result);
+void Instrument::register_backend_methods(proto::MethodRegistry& registry) {
+    for (auto& [name, backend] : dev_->backends) {
+        drivers::HostFaults host;
+        host.set_disk_delay = [this](double s) { disk_.inject(s, disk_.injected_full()); };
+        host.set_disk_full = [this](bool full) { disk_.inject(disk_.injected_delay_s(), full); };
+        host.stall_loop = [](std::chrono::milliseconds ms) { std::this_thread::sleep_for(ms); };
+        backend->register_methods(registry, std::move(host));
+    }
 }
 
 }  // namespace lidar::daemon

@@ -123,9 +123,9 @@ class Instrument {
     // have. -32000 naming the device when one has not (the fault stays latched), -32001
     // while another fault.clear runs. `reply` runs on the loop, at once or later.
     void clear_fault(std::function<void(proto::Result<boost::json::object>)> reply);
-    // Simulated hardware only (sim.* methods): the simulator's explicit fault-injection
-    // and observation API, for dry runs and end-to-end tests.
-    proto::Result<boost::json::object> sim_control(const boost::json::object& params);
+    // Adds the methods of the devices' back-ends (a simulator's fault injection and
+    // observation, sim.control), lending them the daemon's own faults (disk, loop).
+    void register_backend_methods(proto::MethodRegistry& registry);
 
   private:
     struct Operation;
@@ -189,7 +189,6 @@ class Instrument {
     // The only user of store_ after start() (and before shutdown() joins it).
     DiskWriter disk_;
     std::unique_ptr<Devices> dev_;
-    proto::MethodRegistry backend_methods_;  // what the back-ends add (HostFaults for theirs)
     InstrumentState state_ = InstrumentState::idle;
     std::optional<drivers::Error> fault_;
     std::unique_ptr<Operation> op_;  // the running acquisition, calibration, ...

@@ -59,13 +59,21 @@ std::unique_ptr<Digitizer> SimBackend::make_digitizer(SimDigitizerSettings setti
 
 void SimBackend::register_methods(proto::MethodRegistry& registry, HostFaults host) {
     host_ = std::move(host);
-    proto::MethodSpec spec;
-    spec.name = "sim.control";
-    spec.read_only = false;
-    spec.summary = "simulated hardware only: inject faults and observe the simulator";
-    spec.handler = [this](const json::object& params, const proto::CallContext& /*ctx*/,
-                          const proto::Reply& reply) { reply(control(params)); };
-    registry.add(std::move(spec));
+    // Each action reads its own further parameters (proto/API.md's table); control() checks
+    // that the ones it needs are there.
+    namespace param = proto::param;
+    registry.add(
+        {.name = "sim.control",
+         .summary = "inject a fault into, or observe, the simulated hardware",
+         .params = {param::choice("action",
+                                  {"status", "set_inhibit", "stage_fault", "digitizer_fault",
+                                   "set_disk_delay", "set_disk_full", "stall_loop"},
+                                  param::required),
+                    param::boolean("value"), param::string("fault"), param::number("um"),
+                    param::number_in("s", 0.0, 60.0), param::number("ms")}},
+        proto::at_once([this](const json::object& params, const proto::CallContext& /*ctx*/) {
+            return control(params);
+        }));
 }
 
 void SimBackend::describe(json::object& status) const {
