@@ -131,26 +131,109 @@ void notify(const std::string& what) {
     sd_notify(0, what.c_str());
 }
 
+// --check-config: the file and what the start would read besides it (the token file).
+int check_config(const Options& opt) {
+    try {
+        const lidar::config::Config cfg = lidar::config::load(*opt.check, opt.overrides);
+        if (cfg.api.tcp_enabled && !cfg.api.operator_token_file.empty()) {
+            try {
+                (void)lidar::daemon::read_operator_token(cfg.api.operator_token_file);
+            } catch (const std::exception& e) {
+                std::fprintf(stderr, "lidar-focusd: %s: %s\n", opt.check->c_str(), e.what());
+                return 2;
+            }
+        }
+    } catch (const lidar::config::ConfigError& e) {
+        std::fprintf(stderr, "lidar-focusd: %s\n", e.what());
+        return 2;
+    }
+    std::printf("%s: valid\n", opt.check->c_str());
+    return 0;
+}
+
+// The heartbeat of the event loop (every 50 ms) and the thread that watches it: a loop
+// stalled for over a second stops the laser and the stage from the watchdog's thread.
+// systemd's watchdog is fed from the same timer, so a stalled loop also stops feeding it.
+class LoopWatch {
+  public:
+    LoopWatch(asio::io_context& io, lidar::daemon::Instrument& instrument,
+              const lidar::daemon::ApiServer& api)
+        : tick_(io), instrument_(instrument), api_(api) {
+        std::uint64_t usec = 0;
+        systemd_ = sd_watchdog_enabled(0, &usec) > 0;
+        sd_period_ = std::chrono::microseconds(usec / 2);
+    }
+    ~LoopWatch() { stop(); }
+    LoopWatch(const LoopWatch&) = delete;
+    LoopWatch& operator=(const LoopWatch&) = delete;
+
+    void start() {
+        arm();
+        thread_ = std::thread([this] { watch(); });
+    }
+    void cancel_tick() { tick_.cancel(); }
+    void stop() {
+        watching_ = false;
+        if (thread_.joinable()) thread_.join();
+    }
+
+  private:
+    void arm() {
+        tick_.expires_after(50ms);
+        tick_.async_wait([this](boost::system::error_code ec) {
+            if (ec) return;
+            const auto now = std::chrono::steady_clock::now();
+            beat_ = now.time_since_epoch().count();
+            instrument_.heartbeat();
+            if (systemd_ && now - last_sd_ping_ >= sd_period_) {
+                notify("WATCHDOG=1");
+                last_sd_ping_ = now;
+            }
+            const std::string status = "STATUS=" + std::string(to_string(instrument_.state())) +
+                                       ", " + std::to_string(api_.sessions()) + " client(s)";
+            if (status != last_status_) {
+                notify(status);
+                last_status_ = status;
+            }
+            arm();
+        });
+    }
+    void watch() {
+        bool tripped = false;
+        while (watching_) {
+            std::this_thread::sleep_for(100ms);
+            const auto last = std::chrono::steady_clock::time_point(
+                std::chrono::steady_clock::duration(beat_.load()));
+            const auto stalled = std::chrono::duration_cast<std::chrono::milliseconds>(
+                std::chrono::steady_clock::now() - last);
+            if (stalled > 1000ms && !tripped) {
+                instrument_.emergency_stop_from_watchdog(stalled);
+                tripped = true;
+            } else if (stalled < 500ms) {
+                tripped = false;
+            }
+        }
+    }
+
+    asio::steady_timer tick_;
+    lidar::daemon::Instrument& instrument_;
+    const lidar::daemon::ApiServer& api_;
+    std::atomic<std::int64_t> beat_{std::chrono::steady_clock::now().time_since_epoch().count()};
+    bool systemd_ = false;
+    std::chrono::microseconds sd_period_{0};
+    std::chrono::steady_clock::time_point last_sd_ping_ = std::chrono::steady_clock::now();
+    std::string last_status_;
+    std::atomic<bool> watching_{true};
+    std::thread thread_;
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
     const Options opt = parse(argc, argv);
     lidar::config::Config cfg;
+    if (opt.check) return check_config(opt);
     try {
-        if (opt.check) {
-            cfg = lidar::config::load(*opt.check, opt.overrides);
-            // What the start would read besides the file: the token must be there too.
-            if (cfg.api.tcp_enabled && !cfg.api.operator_token_file.empty()) {
-                try {
-                    (void)lidar::daemon::read_operator_token(cfg.api.operator_token_file);
-                } catch (const std::exception& e) {
-                    std::fprintf(stderr, "lidar-focusd: %s: %s\n", opt.check->c_str(), e.what());
-                    return 2;
-                }
-            }
-            std::printf("%s: valid\n", opt.check->c_str());
-            return 0;
-        }
         cfg = opt.simulate ? lidar::config::default_config(opt.overrides)
                            : lidar::config::load(*opt.config, opt.overrides);
     } catch (const lidar::config::ConfigError& e) {
@@ -194,52 +277,7 @@ int main(int argc, char** argv) {
     }
     lidar::daemon::register_methods(methods, api, *instrument, cfg);
 
-    // Heartbeat of the event loop, read by the watchdog thread; systemd's watchdog is fed
-    // from the same timer, so a stalled loop also stops feeding it.
-    std::atomic<std::int64_t> beat{std::chrono::steady_clock::now().time_since_epoch().count()};
-    std::uint64_t watchdog_usec = 0;
-    const bool systemd_watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
-    const auto sd_period = std::chrono::microseconds(watchdog_usec / 2);
-    auto last_sd_ping = std::chrono::steady_clock::now();
-    std::string last_status;
-    asio::steady_timer tick(io);
-    std::function<void()> arm_tick = [&] {
-        tick.expires_after(50ms);
-        tick.async_wait([&](boost::system::error_code ec) {
-            if (ec) return;
-            const auto now = std::chrono::steady_clock::now();
-            beat = now.time_since_epoch().count();
-            instrument->heartbeat();
-            if (systemd_watchdog && now - last_sd_ping >= sd_period) {
-                notify("WATCHDOG=1");
-                last_sd_ping = now;
-            }
-            const std::string status = "STATUS=" + std::string(to_string(instrument->state())) +
-                                       ", " + std::to_string(api.sessions()) + " client(s)";
-            if (status != last_status) {
-                notify(status);
-                last_status = status;
-            }
-            arm_tick();
-        });
-    };
-    std::atomic<bool> watching{true};
-    std::thread watchdog([&] {
-        bool tripped = false;
-        while (watching) {
-            std::this_thread::sleep_for(100ms);
-            const auto last = std::chrono::steady_clock::time_point(
-                std::chrono::steady_clock::duration(beat.load()));
-            const auto stalled = std::chrono::duration_cast<std::chrono::milliseconds>(
-                std::chrono::steady_clock::now() - last);
-            if (stalled > 1000ms && !tripped) {
-                instrument->emergency_stop_from_watchdog(stalled);
-                tripped = true;
-            } else if (stalled < 500ms) {
-                tripped = false;
-            }
-        }
-    });
+    LoopWatch watch(io, *instrument, api);
 
     asio::signal_set signals(io, SIGTERM, SIGINT);
     signals.async_wait([&](boost::system::error_code ec, int sig) {
@@ -248,14 +286,14 @@ int main(int argc, char** argv) {
         notify("STOPPING=1");
         api.stop();
         instrument->shutdown();
-        tick.cancel();
+        watch.cancel_tick();
         io.stop();
     });
 
     int status = 0;
     // The heartbeat runs from the start, so that slow device opens are not taken for a
     // stalled loop by the watchdog.
-    arm_tick();
+    watch.start();
     instrument->start(std::move(loaded), [&] {
         try {
             api.start();
@@ -271,8 +309,7 @@ int main(int argc, char** argv) {
                      instrument->simulated() ? "simulated hardware" : "hardware");
     });
     io.run();
-    watching = false;
-    watchdog.join();
+    watch.stop();
     instrument.reset();  // joins the drivers' threads: stage halted, trigger released
     spdlog::info("stopped");
     return status;
