@@ -58,6 +58,8 @@ endif()
 
 find_package(Boost 1.81 REQUIRED)
 
+# lidar::core first: every library below links it.
+add_subdirectory(core)
 add_subdirectory(model)
 add_subdirectory(drivers)
 add_subdirectory(proto)

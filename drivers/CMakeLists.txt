@@ -30,7 +30,7 @@ target_include_directories(lidar_drivers
 target_compile_features(lidar_drivers PUBLIC cxx_std_20)
 # The simulated digitizer's public configuration holds a lidar::model scene.
 target_link_libraries(lidar_drivers
-  PUBLIC lidar::model Threads::Threads
+  PUBLIC lidar::core lidar::model Threads::Threads
   PRIVATE fmt::fmt Boost::headers PkgConfig::LIBMODBUS PkgConfig::LIBUSB PkgConfig::LIBGPIOD)
 lidar_set_warnings(lidar_drivers)
 if(LIDAR_BUILD_FUZZERS)

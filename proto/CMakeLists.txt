@@ -14,6 +14,7 @@ target_include_directories(lidar_proto
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_features(lidar_proto PUBLIC cxx_std_20)
-# boost::json::value is part of the public API (message.hpp, params.hpp).
-target_link_libraries(lidar_proto PUBLIC Boost::headers)
+# boost::json::value is part of the public API (message.hpp, params.hpp), and so is
+# core::Result (result.hpp).
+target_link_libraries(lidar_proto PUBLIC lidar::core Boost::headers)
 lidar_set_warnings(lidar_proto)

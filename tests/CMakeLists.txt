@@ -23,6 +23,7 @@ target_link_libraries(model_tests PRIVATE lidar::model GTest::gtest_main)
 lidar_set_warnings(model_tests)
 gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
 
+add_subdirectory(core)
 add_subdirectory(tools)
 add_subdirectory(drivers)
 add_subdirectory(config)
