@@ -16,6 +16,7 @@ add_executable(model_tests
   model/focus_test.cpp
   model/plan_test.cpp
   model/monitor_test.cpp
+  model/options_test.cpp
 )
 # geometry_test reaches the model's private geometry header (templated plane geometry).
 target_include_directories(model_tests PRIVATE ${PROJECT_SOURCE_DIR}/model/src)

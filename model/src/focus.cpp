@@ -15,6 +15,7 @@
 #include "focus_model.hpp"
 #include "lidar/model/design.hpp"
 #include "lidar/model/efficiency.hpp"
+#include "validate.hpp"
 
 namespace lidar::model {
 
@@ -588,16 +589,7 @@ void validate(const FocusInstrument& inst, std::span<const Profile> profiles,
     if (!(std::isfinite(inst.pulse_length_m) && inst.pulse_length_m >= 0.0)) {
         input_error("instrument: pulse_length_m must be finite and >= 0");
     }
-    for (const auto& [name, value] : {std::pair{"background_from_m", o.background_from_m},
-                                      std::pair{"fit_min_range_m", o.fit_min_range_m},
-                                      std::pair{"fit_max_range_m", o.fit_max_range_m}}) {
-        if (!(std::isfinite(value) && value >= 0.0)) {
-            input_error(std::string(name) + " must be finite and >= 0 (0: automatic)");
-        }
-    }
-    if (!std::isfinite(o.search_min_um) || !std::isfinite(o.search_max_um)) {
-        input_error("search interval: search_min_um and search_max_um must be finite");
-    }
+    o.validate();
     if (profiles.size() < 2)
         input_error("at least two profiles are needed, got " + std::to_string(profiles.size()));
     const DetectorKind kind = std::holds_alternative<PhotonCountingDetector>(inst.detector)
@@ -644,24 +636,42 @@ void validate(const FocusInstrument& inst, std::span<const Profile> profiles,
     }
     if (!(hi > lo))
         input_error("the profiles must come from at least two distinct stage positions");
-    if (!(o.eta_tolerance == 0.0 || (o.eta_tolerance >= 1e-12 && o.eta_tolerance <= 1e-3))) {
-        input_error("eta_tolerance must be 0 (automatic) or in [1e-12, 1e-3]");
-    }
-    if (!(o.coarse_step_um > 0.0)) input_error("coarse_step_um must be > 0");
-    if (!(o.search_margin_um >= 0.0)) input_error("search_margin_um must be >= 0");
-    if ((o.search_min_um != 0.0 || o.search_max_um != 0.0) &&
-        !(o.search_max_um > o.search_min_um)) {
-        input_error("search interval: search_max_um must exceed search_min_um");
-    }
-    if (!(o.p_value_floor >= 0.0 && o.p_value_floor < 1.0))
-        input_error("p_value_floor must be in [0, 1)");
-    if (!(o.dead_time_fraction_limit > 0.0 && o.dead_time_fraction_limit < 1.0)) {
-        input_error("dead_time_fraction_limit must be in (0, 1)");
-    }
-    if (!(o.max_sigma_um > 0.0)) input_error("max_sigma_um must be > 0");
+}
+
+// "focus.<name> = <value> must be <allowed>", as FocusInputError.
+[[noreturn]] void option_error(const char* name, double value, const std::string& allowed) {
+    input_error(std::string("focus.") + name + " = " + detail::shortest(value) + " must be " +
+                allowed);
 }
 
 }  // namespace
+
+void FocusOptions::validate() const {
+    for (const auto& [name, value] : {std::pair{"background_from_m", background_from_m},
+                                      std::pair{"fit_min_range_m", fit_min_range_m},
+                                      std::pair{"fit_max_range_m", fit_max_range_m}}) {
+        if (!(std::isfinite(value) && value >= 0.0))
+            option_error(name, value, "finite and >= 0 m (0: automatic)");
+    }
+    if (!std::isfinite(search_min_um)) option_error("search_min_um", search_min_um, "finite");
+    if (!std::isfinite(search_max_um)) option_error("search_max_um", search_max_um, "finite");
+    if ((search_min_um != 0.0 || search_max_um != 0.0) && !(search_max_um > search_min_um)) {
+        option_error(
+            "search_max_um", search_max_um,
+            "> search_min_um = " + detail::shortest(search_min_um) + " um (or both 0: automatic)");
+    }
+    if (!(std::isfinite(search_margin_um) && search_margin_um >= 0.0))
+        option_error("search_margin_um", search_margin_um, "finite and >= 0 um");
+    if (!(std::isfinite(coarse_step_um) && coarse_step_um > 0.0))
+        option_error("coarse_step_um", coarse_step_um, "finite and > 0 um");
+    if (!(eta_tolerance == 0.0 || (eta_tolerance >= 1e-12 && eta_tolerance <= 1e-3)))
+        option_error("eta_tolerance", eta_tolerance, "0 (automatic) or in [1e-12, 1e-3]");
+    if (!(p_value_floor >= 0.0 && p_value_floor < 1.0))
+        option_error("p_value_floor", p_value_floor, "in [0, 1)");
+    if (!(dead_time_fraction_limit > 0.0 && dead_time_fraction_limit < 1.0))
+        option_error("dead_time_fraction_limit", dead_time_fraction_limit, "in (0, 1)");
+    if (!(max_sigma_um > 0.0)) option_error("max_sigma_um", max_sigma_um, "> 0 um");
+}
 
 FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profiles,
                    const FocusOptions& options) {

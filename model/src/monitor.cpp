@@ -56,18 +56,22 @@ void require(bool ok, const char* name, double value, const char* allowed) {
 
 }  // namespace
 
-MisalignmentMonitor::MisalignmentMonitor(const MonitorOptions& o) : options_(o) {
-    require(std::isfinite(o.calibrated_s0_um), "monitor.calibrated_s0_um", o.calibrated_s0_um,
+void MonitorOptions::validate() const {
+    require(std::isfinite(calibrated_s0_um), "monitor.calibrated_s0_um", calibrated_s0_um,
             "finite");
-    require(o.drift_threshold_um > 0.0 && std::isfinite(o.drift_threshold_um),
-            "monitor.drift_threshold_um", o.drift_threshold_um, "> 0");
-    require(o.typical_sigma_um > 0.0 && std::isfinite(o.typical_sigma_um),
-            "monitor.typical_sigma_um", o.typical_sigma_um, "> 0");
-    require(o.cycle_s > 0.0 && std::isfinite(o.cycle_s), "monitor.cycle_s", o.cycle_s, "> 0");
-    require(o.false_alarms_per_hour > 0.0 && o.false_alarms_per_hour <= 60.0,
-            "monitor.false_alarms_per_hour", o.false_alarms_per_hour, "in (0, 60]");
-    require(o.lateral_excess_sigma > 0.0 && std::isfinite(o.lateral_excess_sigma),
-            "monitor.lateral_excess_sigma", o.lateral_excess_sigma, "> 0");
+    require(drift_threshold_um > 0.0 && std::isfinite(drift_threshold_um),
+            "monitor.drift_threshold_um", drift_threshold_um, "finite and > 0");
+    require(typical_sigma_um > 0.0 && std::isfinite(typical_sigma_um), "monitor.typical_sigma_um",
+            typical_sigma_um, "finite and > 0");
+    require(cycle_s > 0.0 && std::isfinite(cycle_s), "monitor.cycle_s", cycle_s, "finite and > 0");
+    require(false_alarms_per_hour > 0.0 && false_alarms_per_hour <= 60.0,
+            "monitor.false_alarms_per_hour", false_alarms_per_hour, "in (0, 60]");
+    require(lateral_excess_sigma > 0.0 && std::isfinite(lateral_excess_sigma),
+            "monitor.lateral_excess_sigma", lateral_excess_sigma, "finite and > 0");
+}
+
+MisalignmentMonitor::MisalignmentMonitor(const MonitorOptions& o) : options_(o) {
+    o.validate();
     // In-control ARL (cycles) that makes the expected false alarms per hour the request:
     // cycles per hour / ARL. The two-sided drift detector runs two one-sided CUSUMs, each
     // given half the budget.

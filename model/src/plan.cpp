@@ -12,6 +12,7 @@
 #include "lidar/model/design.hpp"
 #include "lidar/model/efficiency.hpp"
 #include "lidar/model/focus.hpp"
+#include "validate.hpp"
 
 namespace lidar::model {
 
@@ -162,7 +163,7 @@ class ExpectedFisher {
     double bg_pe_ = 0.0;
 };
 
-void require(bool ok, const char* name, double value, const char* allowed) {
+void require(bool ok, const char* name, double value, const std::string& allowed) {
     if (!ok) throw ParameterError(name, value, allowed);
 }
 
@@ -183,22 +184,36 @@ double focus_cramer_rao_um(const SignalScene& scene, int sign, double s0_um,
     return fisher.sigma_um(ptrs, std::vector<std::uint64_t>(shots.begin(), shots.end()));
 }
 
+void PlanOptions::validate() const {
+    require(sign == 1 || sign == -1, "plan.sign", sign, "+1 or -1");
+    require(std::isfinite(s0_guess_um), "plan.s0_guess_um", s0_guess_um, "finite");
+    require(max_positions >= 2 && max_positions <= 10, "plan.max_positions",
+            static_cast<double>(max_positions), "2 .. 10");
+    require(min_shots >= 1, "plan.min_shots", static_cast<double>(min_shots), ">= 1");
+    // min_shots <= 5e11 first, so that 2 * min_shots cannot wrap around.
+    require(min_shots <= 500'000'000'000ULL && budget_shots >= 2 * min_shots &&
+                budget_shots <= 1'000'000'000'000ULL,
+            "plan.budget_shots", static_cast<double>(budget_shots),
+            ">= 2 * min_shots (= " + detail::shortest(2.0 * static_cast<double>(min_shots)) +
+                ") and <= 1e12");
+    require(std::isfinite(q_min_m), "plan.q_min_m", q_min_m, "finite");
+    require(std::isfinite(q_max_m) && q_max_m > q_min_m, "plan.q_max_m", q_max_m,
+            "finite and > q_min_m = " + detail::shortest(q_min_m));
+    const double span = q_max_m - q_min_m;
+    require(std::isfinite(q_step_m) && q_step_m > 0.0 && span / q_step_m <= 200.0 * (1.0 + 1e-9) &&
+                q_step_m <= span + 1e-12,
+            "plan.q_step_m", q_step_m,
+            "in [" + detail::shortest(span / 200.0) + ", " + detail::shortest(span) +
+                "] m (2 to 201 candidates in [q_min_m, q_max_m])");
+}
+
 FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     const double f = scene.optics().receiver().focal_length_m();
-    require(o.sign == 1 || o.sign == -1, "plan.sign", o.sign, "+1 or -1");
-    require(std::isfinite(o.s0_guess_um), "plan.s0_guess_um", o.s0_guess_um, "finite");
-    require(o.max_positions >= 2 && o.max_positions <= 10, "plan.max_positions",
-            static_cast<double>(o.max_positions), "2 .. 10");
-    require(o.min_shots >= 1, "plan.min_shots", static_cast<double>(o.min_shots), ">= 1");
-    require(o.budget_shots >= 2 * o.min_shots && o.budget_shots <= 1'000'000'000'000ULL,
-            "plan.budget_shots", static_cast<double>(o.budget_shots),
-            ">= 2 * min_shots and <= 1e12");
-    require(std::abs(o.q_min_m) < 0.5 * f && std::isfinite(o.q_min_m), "plan.q_min_m", o.q_min_m,
-            "|q| < f/2");
-    require(std::abs(o.q_max_m) < 0.5 * f && o.q_max_m > o.q_min_m, "plan.q_max_m", o.q_max_m,
-            "> q_min_m and |q| < f/2");
-    require(o.q_step_m > 0.0 && (o.q_max_m - o.q_min_m) / o.q_step_m <= 200.0, "plan.q_step_m",
-            o.q_step_m, "> 0, at most 200 candidates");
+    o.validate();
+    require(std::abs(o.q_min_m) < 0.5 * f, "plan.q_min_m", o.q_min_m,
+            "|q| < f/2 = " + detail::shortest(0.5 * f) + " m");
+    require(std::abs(o.q_max_m) < 0.5 * f, "plan.q_max_m", o.q_max_m,
+            "|q| < f/2 = " + detail::shortest(0.5 * f) + " m");
 
     const ExpectedFisher fisher(scene, o.sign);
     std::vector<double> cand_q;
@@ -282,10 +297,34 @@ double dynamic_range(const Scene& aligned, double q, double z_lo, double z_hi) {
 
 }  // namespace
 
+void TargetRequest::validate() const {
+    switch (mode) {
+        case TargetMode::infinity:
+        case TargetMode::max_capture:
+            return;
+        case TargetMode::given_q:
+            require(std::isfinite(q_m), "target.q_m", q_m, "finite");
+            return;
+        case TargetMode::dynamic_range:
+            require(std::isfinite(window_min_m) && window_min_m > 0.0, "target.window_min_m",
+                    window_min_m, "finite and > 0 (and above f)");
+            require(
+                std::isfinite(window_max_m) && window_max_m > window_min_m && window_max_m <= 1e6,
+                "target.window_max_m", window_max_m,
+                "> window_min_m = " + detail::shortest(window_min_m) + " and <= 1e6 m");
+            require(std::isfinite(max_dynamic_range) && max_dynamic_range > 1.0,
+                    "target.max_dynamic_range", max_dynamic_range, "finite and > 1");
+            return;
+    }
+    throw ParameterError("target.mode", static_cast<double>(mode),
+                         "infinity (0), max_capture (1), dynamic_range (2) or given_q (3)");
+}
+
 OperatingPoint operating_point(const Scene& optics, double s0_um, int sign,
                                const TargetRequest& r) {
     if (sign != 1 && sign != -1) throw FocusInputError("sign must be +1 or -1");
     require(std::isfinite(s0_um), "s0_um", s0_um, "finite");
+    r.validate();
     const Scene aligned(optics.receiver(), optics.fiber(), optics.beam(), Alignment{});
     const double f = aligned.receiver().focal_length_m();
     OperatingPoint out;
@@ -296,8 +335,8 @@ OperatingPoint operating_point(const Scene& optics, double s0_um, int sign,
             out.q_m = 0.0;
             break;
         case TargetMode::given_q:
-            require(std::isfinite(r.q_m) && std::abs(r.q_m) < 0.5 * f, "target.q_m", r.q_m,
-                    "|q| < f/2");
+            require(std::abs(r.q_m) < 0.5 * f, "target.q_m", r.q_m,
+                    "|q| < f/2 = " + detail::shortest(0.5 * f) + " m");
             out.q_m = r.q_m;
             break;
         case TargetMode::max_capture: {
@@ -317,13 +356,8 @@ OperatingPoint operating_point(const Scene& optics, double s0_um, int sign,
             break;
         }
         case TargetMode::dynamic_range: {
-            require(std::isfinite(r.window_min_m) && r.window_min_m > f, "target.window_min_m",
-                    r.window_min_m, "> f");
-            require(std::isfinite(r.window_max_m) && r.window_max_m > r.window_min_m &&
-                        r.window_max_m <= 1e6,
-                    "target.window_max_m", r.window_max_m, "> window_min_m and <= 1e6 m");
-            require(std::isfinite(r.max_dynamic_range) && r.max_dynamic_range > 1.0,
-                    "target.max_dynamic_range", r.max_dynamic_range, "> 1");
+            require(r.window_min_m > f, "target.window_min_m", r.window_min_m,
+                    "> f = " + detail::shortest(f) + " m");
             const double q_top = q_maxcap.value_or(0.0);
             const auto dr = [&](double q) {
                 return dynamic_range(aligned, q, r.window_min_m, r.window_max_m);

@@ -49,22 +49,6 @@ namespace {
 using detail::require;
 using detail::shortest;
 
-void check_detector(const PhotonCountingDetector& d) {
-    require("detector.efficiency", d.efficiency, 0.0, 1.0, true, false);
-    require("detector.dead_time_s", d.dead_time_s, 0.0, 1e-6);
-    require("detector.dark_rate_hz", d.dark_rate_hz, 0.0, 1e7);
-}
-
-void check_detector(const AnalogDetector& d) {
-    require("detector.efficiency", d.efficiency, 0.0, 1.0, true, false);
-    require("detector.mV_per_photoelectron", d.mV_per_photoelectron, 0.0, 1e3, true, false);
-    require("detector.excess_noise_factor", d.excess_noise_factor, 1.0, 10.0);
-    require("detector.noise_rms_mV", d.noise_rms_mV, 0.0, 1e3);
-    require("detector.offset_mV", d.offset_mV, -1e3, 1e3);
-    require("detector.adc_bits", static_cast<double>(d.adc_bits), 8.0, 24.0);
-    require("detector.input_range_mV", d.input_range_mV, 0.0, 1e4, true, false);
-}
-
 double detector_efficiency(const Detector& detector) noexcept {
     return std::visit([](const auto& d) { return d.efficiency; }, detector);
 }
@@ -87,6 +71,27 @@ constexpr double kGateAbsTolFraction = 1e-15;
 constexpr double kImageMargin = 1e-9;
 
 }  // namespace
+
+void PhotonCountingDetector::validate() const {
+    detail::require("detector.efficiency", efficiency, 0.0, 1.0, true, false);
+    detail::require("detector.dead_time_s", dead_time_s, 0.0, 1e-6);
+    detail::require("detector.dark_rate_hz", dark_rate_hz, 0.0, 1e7);
+}
+
+void AnalogDetector::validate() const {
+    detail::require("detector.efficiency", efficiency, 0.0, 1.0, true, false);
+    detail::require("detector.mV_per_photoelectron", mV_per_photoelectron, 0.0, 1e3, true, false);
+    detail::require("detector.excess_noise_factor", excess_noise_factor, 1.0, 10.0);
+    detail::require("detector.noise_rms_mV", noise_rms_mV, 0.0, 1e3);
+    detail::require("detector.offset_mV", offset_mV, -1e3, 1e3);
+    detail::require("detector.adc_bits", static_cast<double>(adc_bits), 8.0, 24.0);
+    detail::require("detector.input_range_mV", input_range_mV, 0.0, 1e4, true, false);
+}
+
+void SkyBackground::validate() const {
+    detail::require("sky.radiance", radiance_W_per_m2_sr_nm, 0.0, 10.0);
+    detail::require("sky.filter_bandwidth", filter_bandwidth_nm, 0.0, 100.0, true, false);
+}
 
 // ---------------------------------------------------------------------------------------
 // Laser and Sampling
@@ -148,9 +153,8 @@ SignalScene::SignalScene(Scene optics, Atmosphere atmosphere, Laser laser, Sampl
       detector_(detector),
       sky_(sky),
       shots_(shots) {
-    std::visit([](const auto& d) { check_detector(d); }, detector_);
-    require("sky.radiance", sky_.radiance_W_per_m2_sr_nm, 0.0, 10.0);
-    require("sky.filter_bandwidth", sky_.filter_bandwidth_nm, 0.0, 100.0, true, false);
+    std::visit([](const auto& d) { d.validate(); }, detector_);
+    sky_.validate();
     if (shots_ < 1 || shots_ > 1'000'000'000) {
         throw ParameterError("shots", static_cast<double>(shots_), "an integer in [1, 1000000000]");
     }

@@ -82,6 +82,15 @@ struct FocusOptions {
     double dead_time_fraction_limit = 0.1;
     /// sigma above which the verdict is too_noisy (micrometres).
     double max_sigma_um = 200.0;
+
+    /// The rules fit_focus relies on that need no profiles. Throws FocusInputError (a
+    /// std::invalid_argument) whose message names "focus.<field>" and the allowed range,
+    /// unless background_from_m, fit_min_range_m and fit_max_range_m are finite and >= 0;
+    /// search_min_um and search_max_um are finite, and search_max_um > search_min_um unless
+    /// both are 0; search_margin_um is finite and >= 0; coarse_step_um is finite and > 0;
+    /// eta_tolerance is 0 or in [1e-12, 1e-3]; p_value_floor is in [0, 1);
+    /// dead_time_fraction_limit is in (0, 1); max_sigma_um is > 0. fit_focus calls it.
+    void validate() const;
 };
 
 enum class FocusVerdict : std::uint8_t {

@@ -13,7 +13,8 @@
 // feeds a one-sided CUSUM set the same way.
 // An alarm latches until its CUSUM has returned to zero (raised and cleared events).
 //
-// Threads: one monitor per thread. Errors: the constructor throws ParameterError.
+// Threads: one monitor per thread. Errors: the constructor throws ParameterError
+// (MonitorOptions::validate()).
 #pragma once
 
 #include <cstdint>
@@ -33,6 +34,12 @@ struct MonitorOptions {
     double false_alarms_per_hour =
         1e-3;  ///< expected false alarms per hour of each detector, in (0, 60]
     double lateral_excess_sigma = 1.0;  ///< mean lateral score worth detecting (standardised), > 0
+
+    /// Throws ParameterError (a std::invalid_argument) named "monitor.<field>", with the
+    /// allowed range, unless calibrated_s0_um is finite; drift_threshold_um,
+    /// typical_sigma_um, cycle_s and lateral_excess_sigma are finite and > 0; and
+    /// false_alarms_per_hour is in (0, 60]. MisalignmentMonitor's constructor calls it.
+    void validate() const;
 };
 
 struct MonitorEvent {

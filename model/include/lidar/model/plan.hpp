@@ -33,6 +33,15 @@ struct PlanOptions {
     double q_step_m = 0.25e-3;
     std::size_t max_positions = 5;  ///< designs with 2 .. max_positions positions
     std::uint64_t min_shots = 100;  ///< per position
+
+    /// The rules plan_focus_scan relies on that need no scene. Throws ParameterError (a
+    /// std::invalid_argument) named "plan.<field>", with the allowed range, unless
+    /// sign is +1 or -1; s0_guess_um is finite; 2 <= max_positions <= 10; min_shots >= 1;
+    /// 2 * min_shots <= budget_shots <= 1e12; q_min_m and q_max_m are finite with
+    /// q_max_m > q_min_m; q_step_m > 0 gives 2 to 201 candidates: q_step_m <= q_max_m -
+    /// q_min_m and (q_max_m - q_min_m) / q_step_m <= 200. plan_focus_scan also needs
+    /// |q_min_m|, |q_max_m| < f/2 for the scene's focal length f.
+    void validate() const;
 };
 
 struct FocusPlan {
@@ -63,6 +72,14 @@ struct TargetRequest {
     double window_min_m = 100.0;  ///< dynamic_range: altitude window
     double window_max_m = 5000.0;
     double max_dynamic_range = 1e3;  ///< max S / min S over the window, S = eta (1000/z)^2
+
+    /// The rules operating_point relies on that need no optics, for the fields the mode
+    /// uses. Throws ParameterError named "target.<field>", with the allowed range, unless
+    /// the mode is one of TargetMode's; given_q: q_m is finite; dynamic_range: window_min_m
+    /// is finite and > 0, window_min_m < window_max_m <= 1e6 m, and max_dynamic_range is
+    /// finite and > 1. operating_point also needs |q_m| < f/2 (given_q) and window_min_m > f
+    /// (dynamic_range) for the receiver's focal length f.
+    void validate() const;
 };
 
 struct OperatingPoint {

@@ -94,6 +94,10 @@ struct PhotonCountingDetector {
     double efficiency = 5e-4;     ///< photoelectrons per photon at the mirror (QE, optics, filter, ND)
     double dead_time_s = 4e-9;    ///< non-paralysable
     double dark_rate_hz = 100.0;
+
+    /// Throws ParameterError named "detector.<field>" unless efficiency is in (0, 1],
+    /// dead_time_s in [0, 1e-6] s and dark_rate_hz in [0, 1e7] Hz. SignalScene calls it.
+    void validate() const;
 };
 
 struct AnalogDetector {
@@ -104,6 +108,12 @@ struct AnalogDetector {
     double offset_mV = 2.0;            ///< baseline
     unsigned adc_bits = 12;
     double input_range_mV = 500.0;     ///< full scale; samples clip there
+
+    /// Throws ParameterError named "detector.<field>" unless efficiency is in (0, 1],
+    /// mV_per_photoelectron in (0, 1e3] mV, excess_noise_factor in [1, 10], noise_rms_mV in
+    /// [0, 1e3] mV, offset_mV in [-1e3, 1e3] mV, adc_bits in [8, 24] and input_range_mV in
+    /// (0, 1e4] mV. SignalScene calls it.
+    void validate() const;
 };
 
 using Detector = std::variant<PhotonCountingDetector, AnalogDetector>;
@@ -113,6 +123,10 @@ enum class DetectorKind : std::uint8_t { photon_counting, analog };
 struct SkyBackground {
     double radiance_W_per_m2_sr_nm = 1e-4;  ///< night with some moonlight; clear day ~0.05
     double filter_bandwidth_nm = 0.5;
+
+    /// Throws ParameterError unless "sky.radiance" is in [0, 10] W/(m^2 sr nm) and
+    /// "sky.filter_bandwidth" in (0, 100] nm. SignalScene calls it.
+    void validate() const;
 };
 
 /// Everything that decides a range-binned return: one value type, shared with the
