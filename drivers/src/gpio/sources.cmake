@@ -1,7 +1,7 @@
 # Sources of this area, appended to LIDAR_DRIVERS_SOURCES (paths relative to drivers/).
-# The pulse engine under src/trigger/ is shared by the GPIO and the simulated trigger.
+# PulseTrigger under src/trigger/ is the trigger of both the GPIO and the simulated driver.
 list(APPEND LIDAR_DRIVERS_SOURCES
-  src/trigger/pulse_engine.cpp
+  src/trigger/pulse_trigger.cpp
   src/gpio/error.cpp
   src/gpio/libgpiod.cpp
   src/gpio/trigger.cpp

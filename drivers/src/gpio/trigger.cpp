@@ -5,8 +5,6 @@
 #include <stdexcept>
 #include <utility>
 
-#include "trigger/pulse_engine.hpp"
-
 namespace lidar::drivers {
 namespace {
 
@@ -23,19 +21,45 @@ Error with_context(const std::string& context, const Error& error) {
     return make_error(error.code, context + ": " + error.message);
 }
 
-// The trigger's two lines on a chip, in the engine's logical terms. Owns the chip and the
-// requests; the lines are declared after the chip, so they are released first.
-class GpioTriggerLines final : public detail::TriggerLines {
+// The trigger's two lines on a chip, in PulseTrigger's logical terms. Owns the backend;
+// while claimed also the chip and the requests, the lines declared after the chip so that
+// they are released first.
+class GpioTriggerLines final : public TriggerLines {
   public:
-    GpioTriggerLines(std::string name, const GpioTriggerSettings& settings,
-                     std::unique_ptr<GpioChip> chip, std::unique_ptr<GpioLine> output,
-                     std::unique_ptr<GpioLine> inhibit)
-        : name_(std::move(name)),
+    GpioTriggerLines(const GpioTriggerSettings& settings, std::unique_ptr<GpioChipBackend> backend)
+        : name_(describe_settings(settings)),
+          chip_name_(settings.chip),
+          consumer_(settings.consumer),
+          trigger_line_(settings.trigger_line),
+          inhibit_line_(settings.inhibit_line),
           trigger_active_(settings.trigger_active),
           inhibit_active_(settings.inhibit_active),
-          chip_(std::move(chip)),
-          output_(std::move(output)),
-          inhibit_(std::move(inhibit)) {}
+          backend_(std::move(backend)) {
+        if (!backend_) throw std::invalid_argument("gpio trigger: backend must not be null");
+    }
+
+    // Opens the chip, requests the output (inactive) and the inhibit input (both edges).
+    Status claim() override {
+        Result<std::unique_ptr<GpioChip>> chip = backend_->open(chip_name_);
+        if (!chip) return with_context(name_, chip.error());
+        // Requested inactive from the first instant: no glitch while claiming the line.
+        Result<std::unique_ptr<GpioLine>> output = chip.value()->request_output(
+            trigger_line_, consumer_, physical(false, trigger_active_));
+        if (!output) return with_context(name_ + ": trigger output", output.error());
+        Result<std::unique_ptr<GpioLine>> inhibit =
+            chip.value()->request_both_edges(inhibit_line_, consumer_);
+        if (!inhibit) return with_context(name_ + ": inhibit input", inhibit.error());
+        chip_ = std::move(chip).value();
+        output_ = std::move(output).value();
+        inhibit_ = std::move(inhibit).value();
+        return {};
+    }
+
+    void release() noexcept override {
+        inhibit_.reset();
+        output_.reset();
+        chip_.reset();
+    }
 
     Status set_output(bool active) override {
         if (Status st = output_->set_value(physical(active, trigger_active_)); !st) {
@@ -50,7 +74,9 @@ class GpioTriggerLines final : public detail::TriggerLines {
         return level.value() == physical(true, inhibit_active_);
     }
 
-    [[nodiscard]] int inhibit_event_fd() const noexcept override { return inhibit_->event_fd(); }
+    [[nodiscard]] int inhibit_event_fd() const noexcept override {
+        return inhibit_ ? inhibit_->event_fd() : -1;
+    }
 
     Result<bool> drain_inhibit_events() override {
         const int fd = inhibit_->event_fd();
@@ -69,13 +95,28 @@ class GpioTriggerLines final : public detail::TriggerLines {
     }
 
   private:
-    std::string name_;
-    GpioActiveLevel trigger_active_;
-    GpioActiveLevel inhibit_active_;
+    const std::string name_;
+    const std::string chip_name_;
+    const std::string consumer_;
+    const unsigned trigger_line_;
+    const unsigned inhibit_line_;
+    const GpioActiveLevel trigger_active_;
+    const GpioActiveLevel inhibit_active_;
+    const std::unique_ptr<GpioChipBackend> backend_;
     std::unique_ptr<GpioChip> chip_;
     std::unique_ptr<GpioLine> output_;
     std::unique_ptr<GpioLine> inhibit_;
 };
+
+// Validates first: PulseTrigger is built from what this returns.
+PulseTriggerConfig config_for(const GpioTriggerSettings& settings) {
+    settings.validate();
+    PulseTriggerConfig config;
+    config.name = describe_settings(settings);
+    config.pulse_width_s = settings.pulse_width_s;
+    config.max_rate_hz = settings.max_rate_hz;
+    return config;
+}
 
 }  // namespace
 
@@ -93,7 +134,7 @@ void GpioTriggerSettings::validate() const {
         throw std::invalid_argument(who + ": consumer = \"" + consumer +
                                     "\" must have 1 to 31 characters");
     }
-    detail::validate_pulse_timing(who, pulse_width_s, max_rate_hz);
+    validate_pulse_timing(who, pulse_width_s, max_rate_hz);
 }
 
 GpioTrigger::GpioTrigger(GpioTriggerSettings settings, Post post)
@@ -101,72 +142,14 @@ GpioTrigger::GpioTrigger(GpioTriggerSettings settings, Post post)
 
 GpioTrigger::GpioTrigger(GpioTriggerSettings settings, Post post,
                          std::unique_ptr<GpioChipBackend> backend)
-    : settings_(std::move(settings)), backend_(std::move(backend)) {
-    settings_.validate();
-    if (!backend_) throw std::invalid_argument("gpio trigger: backend must not be null");
-    detail::PulseEngineConfig config;
-    config.name = describe_settings(settings_);
-    config.pulse_width_s = settings_.pulse_width_s;
-    config.max_rate_hz = settings_.max_rate_hz;
-    engine_ = std::make_unique<detail::PulseEngine>(std::move(config), std::move(post));
-}
+    : PulseTrigger(config_for(settings),
+                   std::make_unique<GpioTriggerLines>(settings, std::move(backend)),
+                   std::move(post)),
+      settings_(std::move(settings)) {}
 
-GpioTrigger::~GpioTrigger() = default;  // the engine closes: output inactive, lines released
-
-Status GpioTrigger::open() {
-    const std::string name = describe();
-    if (status().state != DeviceState::unconfigured) {
-        return make_error(errc::busy, name + ": already open");
-    }
-    Result<std::unique_ptr<GpioChip>> chip = backend_->open(settings_.chip);
-    if (!chip) return with_context(name, chip.error());
-    // Requested inactive from the first instant: no glitch while claiming the line.
-    Result<std::unique_ptr<GpioLine>> output = chip.value()->request_output(
-        settings_.trigger_line, settings_.consumer, physical(false, settings_.trigger_active));
-    if (!output) return with_context(name + ": trigger output", output.error());
-    Result<std::unique_ptr<GpioLine>> inhibit =
-        chip.value()->request_both_edges(settings_.inhibit_line, settings_.consumer);
-    if (!inhibit) return with_context(name + ": inhibit input", inhibit.error());
-    return engine_->open(
-        std::make_unique<GpioTriggerLines>(name, settings_, std::move(chip).value(),
-                                           std::move(output).value(), std::move(inhibit).value()));
-}
-
-void GpioTrigger::close() noexcept {
-    engine_->close();
-}
-Status GpioTrigger::arm() {
-    return engine_->arm();
-}
-void GpioTrigger::disarm() noexcept {
-    engine_->disarm();
-}
-Status GpioTrigger::start(double rate_hz) {
-    return engine_->start(rate_hz);
-}
-void GpioTrigger::stop() noexcept {
-    engine_->stop();
-}
-Status GpioTrigger::fire_once() {
-    return engine_->fire_once();
-}
-Status GpioTrigger::recover() {
-    return engine_->recover();
-}
-TriggerStatus GpioTrigger::status() const {
-    return engine_->status();
-}
-
-void GpioTrigger::set_listener(std::function<void(const TriggerEvent&)> listener) {
-    engine_->set_listener(std::move(listener));
-}
-
-int GpioTrigger::inhibit_event_fd() const noexcept {
-    return engine_->inhibit_notify_fd();
-}
-
-std::string GpioTrigger::describe() const {
-    return describe_settings(settings_);
+// Closed here already, not only by ~PulseTrigger(): no pulse thread outlives this part.
+GpioTrigger::~GpioTrigger() {
+    close();
 }
 
 }  // namespace lidar::drivers

@@ -7,13 +7,11 @@
 #include <stdexcept>
 #include <utility>
 
-#include "trigger/pulse_engine.hpp"
-
 namespace lidar::drivers {
 namespace detail {
 
 // The simulated lines' state, shared by SimTrigger, its lines and the callables it hands
-// out. The inputs and faults are written under the engine's mutex (change_inputs())
+// out. The inputs and faults are written under the trigger's mutex (change_inputs())
 // and read by the lines under it too; atomics make the counters readable from anywhere.
 struct SimTriggerHardware {
     std::atomic<bool> inhibit{false};
@@ -35,7 +33,7 @@ struct SimTriggerHardware {
 
 namespace {
 
-class SimTriggerLines final : public detail::TriggerLines {
+class SimTriggerLines final : public TriggerLines {
   public:
     SimTriggerLines(std::string name, std::shared_ptr<detail::SimTriggerHardware> hardware,
                     double time_scale, double max_rate_hz)
@@ -90,7 +88,7 @@ class SimTriggerLines final : public detail::TriggerLines {
     std::shared_ptr<detail::SimTriggerHardware> hw_;
     double time_scale_;
     double shortest_allowed_s_;
-    // Called with the engine's mutex held, one call at a time: no atomics needed here.
+    // Called with the trigger's mutex held, one call at a time: no atomics needed here.
     std::chrono::steady_clock::time_point last_pulse_{};
     bool any_pulse_ = false;
 };
@@ -111,67 +109,52 @@ void SimTriggerSettings::validate() const {
         throw std::invalid_argument(name + ": time_scale = " + number(time_scale) +
                                     " must be within [0.001, 10000]");
     }
-    detail::validate_pulse_timing(name, pulse_width_s, max_rate_hz);
+    validate_pulse_timing(name, pulse_width_s, max_rate_hz);
 }
+
+// What the private constructor builds the PulseTrigger and the SimTrigger from: the
+// settings, validated before anything else, and the simulated hardware that the lines and
+// the SimTrigger share.
+struct SimTrigger::Parts {
+    SimTriggerSettings settings;
+    std::shared_ptr<detail::SimTriggerHardware> hardware;
+
+    explicit Parts(SimTriggerSettings s)
+        : settings(std::move(s)), hardware(std::make_shared<detail::SimTriggerHardware>()) {
+        settings.validate();
+    }
+
+    [[nodiscard]] PulseTriggerConfig config() const {
+        PulseTriggerConfig config;
+        config.name = settings.name;
+        config.pulse_width_s = settings.pulse_width_s;
+        config.max_rate_hz = settings.max_rate_hz;
+        config.time_scale = settings.time_scale;
+        return config;
+    }
+
+    [[nodiscard]] std::unique_ptr<TriggerLines> lines() const {
+        return std::make_unique<SimTriggerLines>(settings.name, hardware, settings.time_scale,
+                                                 settings.max_rate_hz);
+    }
+};
 
 SimTrigger::SimTrigger(SimTriggerSettings settings, Post post)
-    : settings_(std::move(settings)),
+    : SimTrigger(Parts(std::move(settings)), std::move(post)) {}
+
+SimTrigger::SimTrigger(Parts parts, Post post)
+    : PulseTrigger(parts.config(), parts.lines(), std::move(post)),
+      settings_(std::move(parts.settings)),
       epoch_(std::chrono::steady_clock::now()),
-      hardware_(std::make_shared<detail::SimTriggerHardware>()) {
-    settings_.validate();
-    detail::PulseEngineConfig config;
-    config.name = settings_.name;
-    config.pulse_width_s = settings_.pulse_width_s;
-    config.max_rate_hz = settings_.max_rate_hz;
-    config.time_scale = settings_.time_scale;
-    engine_ = std::make_unique<detail::PulseEngine>(std::move(config), std::move(post));
-}
+      hardware_(std::move(parts.hardware)) {}
 
-SimTrigger::~SimTrigger() = default;  // the engine closes: output inactive
-
-Status SimTrigger::open() {
-    if (status().state != DeviceState::unconfigured) {
-        return make_error(errc::busy, settings_.name + ": already open");
-    }
-    return engine_->open(std::make_unique<SimTriggerLines>(
-        settings_.name, hardware_, settings_.time_scale, settings_.max_rate_hz));
-}
-
-void SimTrigger::close() noexcept {
-    engine_->close();
-}
-Status SimTrigger::arm() {
-    return engine_->arm();
-}
-void SimTrigger::disarm() noexcept {
-    engine_->disarm();
-}
-Status SimTrigger::start(double rate_hz) {
-    return engine_->start(rate_hz);
-}
-void SimTrigger::stop() noexcept {
-    engine_->stop();
-}
-Status SimTrigger::fire_once() {
-    return engine_->fire_once();
-}
-Status SimTrigger::recover() {
-    return engine_->recover();
-}
-TriggerStatus SimTrigger::status() const {
-    return engine_->status();
-}
-
-void SimTrigger::set_listener(std::function<void(const TriggerEvent&)> listener) {
-    engine_->set_listener(std::move(listener));
-}
-
-int SimTrigger::inhibit_event_fd() const noexcept {
-    return engine_->inhibit_notify_fd();
+// Closed here already, not only by ~PulseTrigger(): no pulse thread outlives this part.
+SimTrigger::~SimTrigger() {
+    close();
 }
 
 void SimTrigger::set_inhibit(bool asserted) {
-    engine_->change_inputs([&] { hardware_->inhibit = asserted; });
+    change_inputs([&] { hardware_->inhibit = asserted; });
 }
 
 bool SimTrigger::inhibit_input() const noexcept {
@@ -179,11 +162,11 @@ bool SimTrigger::inhibit_input() const noexcept {
 }
 
 void SimTrigger::inject_fault(SimTriggerFault faults) {
-    engine_->change_inputs([&] { hardware_->faults |= static_cast<unsigned>(faults); });
+    change_inputs([&] { hardware_->faults |= static_cast<unsigned>(faults); });
 }
 
 void SimTrigger::clear_fault() {
-    engine_->change_inputs([&] { hardware_->faults = 0U; });
+    change_inputs([&] { hardware_->faults = 0U; });
 }
 
 std::uint64_t SimTrigger::pulses_emitted() const noexcept {

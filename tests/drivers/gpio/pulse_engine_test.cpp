@@ -1,16 +1,15 @@
-// The pulse engine shared by GpioTrigger and SimTrigger, over scripted lines that change
-// the inhibit input without telling anyone (no edge event, no wake-up, a monitor that
-// never runs): only the engine's own read before every pulse can see it.
-#include "trigger/pulse_engine.hpp"
-
+// PulseTrigger, the trigger of both GpioTrigger and SimTrigger, over scripted lines that
+// change the inhibit input without telling anyone (no edge event, no wake-up, a monitor
+// that never runs): only the trigger's own read before every pulse can see it.
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <lidar/drivers/pulse_trigger.hpp>
 #include <memory>
 
 #include "gpio/trigger_test_support.hpp"
 
-namespace lidar::drivers::detail {
+namespace lidar::drivers {
 namespace {
 
 using namespace std::chrono_literals;
@@ -46,8 +45,8 @@ class SilentLines final : public TriggerLines {
     std::shared_ptr<SilentLinesState> s_;
 };
 
-PulseEngineConfig quiet_config() {
-    PulseEngineConfig c;
+PulseTriggerConfig quiet_config() {
+    PulseTriggerConfig c;
     c.name = "test engine";
     c.pulse_width_s = 10e-6;
     c.max_rate_hz = 1000.0;
@@ -58,8 +57,8 @@ PulseEngineConfig quiet_config() {
 TEST(GpioPulseEngine, ReadsTheInhibitItselfBeforeEveryPulse) {
     auto state = std::make_shared<SilentLinesState>();
     testing::QueuedPost queue;
-    PulseEngine engine(quiet_config(), queue.post());
-    ASSERT_TRUE(engine.open(std::make_unique<SilentLines>(state)).ok());
+    PulseTrigger engine(quiet_config(), std::make_unique<SilentLines>(state), queue.post());
+    ASSERT_TRUE(engine.open().ok());
     ASSERT_TRUE(engine.arm().ok());
     ASSERT_TRUE(engine.start(1000.0).ok());
     ASSERT_TRUE(testing::wait_for([&] { return !engine.status().firing; }));
@@ -79,8 +78,8 @@ TEST(GpioPulseEngine, SlotsMissedAreSkippedNotBurst) {
     auto state = std::make_shared<SilentLinesState>();
     state->assert_after = 1000000;
     testing::QueuedPost queue;
-    PulseEngine engine(quiet_config(), queue.post());
-    ASSERT_TRUE(engine.open(std::make_unique<SilentLines>(state)).ok());
+    PulseTrigger engine(quiet_config(), std::make_unique<SilentLines>(state), queue.post());
+    ASSERT_TRUE(engine.open().ok());
     ASSERT_TRUE(engine.arm().ok());
     ASSERT_TRUE(engine.start(1000.0).ok());
     ASSERT_TRUE(testing::wait_for([&] { return state->pulses >= 10U; }));
@@ -97,4 +96,4 @@ TEST(GpioPulseEngine, SlotsMissedAreSkippedNotBurst) {
 }
 
 }  // namespace
-}  // namespace lidar::drivers::detail
+}  // namespace lidar::drivers

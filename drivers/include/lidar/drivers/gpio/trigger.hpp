@@ -1,7 +1,9 @@
 #pragma once
 // GpioTrigger: the laser trigger on a GPIO output line and the laser-inhibit input on a
-// second line of the same chip, through libgpiod 1.6 (v1 API). Implements the safety
-// contract of lidar/drivers/trigger.hpp with the pulse engine shared with SimTrigger.
+// second line of the same chip, through libgpiod 1.6 (v1 API). A PulseTrigger
+// (pulse_trigger.hpp) over the chip's two lines: the safety contract of
+// lidar/drivers/trigger.hpp, the lifecycle and the pulse timing are PulseTrigger's; this
+// type only claims and drives the lines and keeps its settings.
 //
 // Output: requested with its inactive level as default value, so it never glitches
 // active while being claimed. disarm(), stop(), close() and the destructor leave it
@@ -10,25 +12,22 @@
 // whatever the GPIO controller does with a free line (usually an undriven input), so the
 // board must hold the trigger line at its inactive level with a pull resistor.
 //
-// Timing is software timing on the driver's own thread: pulse widths and periods carry
+// Timing is software timing on the trigger's own thread: pulse widths and periods carry
 // the scheduler's jitter (tens of microseconds on an idle machine, more on a loaded one).
-// The period is never shortened by it (see trigger/pulse_engine.hpp); the width is never
+// The period is never shortened by it (see pulse_trigger.hpp); the width is never
 // shorter than pulse_width_s except when a pulse is cut short by inhibit, disarm,
 // close or a fault.
 //
-// Threading and errors: as LaserTrigger. The constructors throw std::invalid_argument for
-// bad settings; nothing else throws.
+// Threading and errors: as LaserTrigger. open() errors carry gpio_category() codes and
+// name the chip and the line. The constructors throw std::invalid_argument for bad
+// settings; nothing else throws.
 #include <cstdint>
 #include <lidar/drivers/gpio/chip.hpp>
-#include <lidar/drivers/trigger.hpp>
+#include <lidar/drivers/pulse_trigger.hpp>
 #include <memory>
 #include <string>
 
 namespace lidar::drivers {
-
-namespace detail {
-class PulseEngine;
-}
 
 enum class GpioActiveLevel : std::uint8_t { high, low };
 
@@ -47,7 +46,7 @@ struct GpioTriggerSettings {
     void validate() const;
 };
 
-class GpioTrigger final : public LaserTrigger {
+class GpioTrigger final : public PulseTrigger {
   public:
     // Uses libgpiod. Throws std::invalid_argument for bad settings; touches no device.
     GpioTrigger(GpioTriggerSettings settings, Post post);
@@ -55,33 +54,11 @@ class GpioTrigger final : public LaserTrigger {
     GpioTrigger(GpioTriggerSettings settings, Post post, std::unique_ptr<GpioChipBackend> backend);
     ~GpioTrigger() override;  // close(): output inactive, lines released
 
-    // Opens the chip, requests the output (inactive) and the inhibit input (both edges).
-    // Errors carry gpio_category() codes and name the chip and the line.
-    Status open() override;
-    void close() noexcept override;
-    Status arm() override;
-    void disarm() noexcept override;
-    Status start(double rate_hz) override;
-    void stop() noexcept override;
-    Status fire_once() override;
-    Status recover() override;
-    [[nodiscard]] TriggerStatus status() const override;
-    void set_listener(std::function<void(const TriggerEvent&)> listener) override;
-
-    // A file descriptor (valid for this object's whole life) that becomes readable when the
-    // driver sees the inhibit input change; read 8 bytes to reset it, then ask status().
-    // It is not the kernel's edge-event fd: that one is read by the pulse thread, and two
-    // readers would steal each other's edges. Any thread.
-    [[nodiscard]] int inhibit_event_fd() const noexcept;
-
-    // "gpio trigger gpiochip0 out 17 / inhibit 18", for messages and logs. Any thread.
-    [[nodiscard]] std::string describe() const;
+    // describe() (PulseTrigger): "gpio trigger gpiochip0 out 17 / inhibit 18".
     [[nodiscard]] const GpioTriggerSettings& settings() const noexcept { return settings_; }
 
   private:
     GpioTriggerSettings settings_;
-    std::unique_ptr<GpioChipBackend> backend_;
-    std::unique_ptr<detail::PulseEngine> engine_;
 };
 
 }  // namespace lidar::drivers

@@ -1,7 +1,8 @@
 #pragma once
 // SimTrigger: a simulated laser trigger, a real LaserTrigger driver selected by
-// configuration. It runs the same pulse engine as GpioTrigger over simulated lines, so
-// the safety contract tested here is the one the GPIO driver runs.
+// configuration. It is a PulseTrigger (pulse_trigger.hpp) over simulated lines, the same
+// trigger the GPIO driver is over libgpiod lines, so the safety contract tested here is
+// the one the GPIO driver runs.
 //
 // Simulated hardware:
 // - an inhibit input that a test (or the simulated instrument) drives with set_inhibit();
@@ -11,22 +12,21 @@
 //   error state with a clear Error; recover() works once clear_fault() was called;
 // - time_scale: device time runs time_scale times faster than real time (1 = real time;
 //   100 = a 100 Hz train emits 10 000 pulses per real second, and a 10 us pulse lasts
-//   100 ns). The engine never bunches pulses to catch up: when the machine cannot keep up
-//   with rate * time_scale, pulses are skipped, so keep that product below ~20 kHz.
+//   100 ns). The trigger never bunches pulses to catch up: when the machine cannot keep
+//   up with rate * time_scale, pulses are skipped, so keep that product below ~20 kHz.
 //
 // Threading: as LaserTrigger; the simulated-hardware functions may be called from any
 // thread. Only the constructor throws (std::invalid_argument for bad settings).
 #include <chrono>
 #include <cstdint>
 #include <functional>
-#include <lidar/drivers/trigger.hpp>
+#include <lidar/drivers/pulse_trigger.hpp>
 #include <memory>
 #include <string>
 
 namespace lidar::drivers {
 
 namespace detail {
-class PulseEngine;
 struct SimTriggerHardware;
 }  // namespace detail
 
@@ -55,25 +55,13 @@ struct SimTriggerSettings {
     void validate() const;
 };
 
-class SimTrigger final : public LaserTrigger {
+class SimTrigger final : public PulseTrigger {
   public:
     // Throws std::invalid_argument for bad settings.
     SimTrigger(SimTriggerSettings settings, Post post);
-    ~SimTrigger() override;
+    ~SimTrigger() override;  // close(): output inactive
 
-    Status open() override;
-    void close() noexcept override;
-    Status arm() override;
-    void disarm() noexcept override;
-    Status start(double rate_hz) override;
-    void stop() noexcept override;
-    Status fire_once() override;
-    Status recover() override;
-    [[nodiscard]] TriggerStatus status() const override;
-    void set_listener(std::function<void(const TriggerEvent&)> listener) override;
-
-    // As GpioTrigger::inhibit_event_fd(): readable when the driver saw the inhibit change.
-    [[nodiscard]] int inhibit_event_fd() const noexcept;
+    // The LaserTrigger functions and inhibit_event_fd() are PulseTrigger's.
 
     // --- the simulated hardware; any thread, never blocks for longer than one pulse check.
     // Drives the simulated inhibit input. The driver reads it at once, as an edge interrupt
@@ -106,10 +94,12 @@ class SimTrigger final : public LaserTrigger {
     [[nodiscard]] const SimTriggerSettings& settings() const noexcept { return settings_; }
 
   private:
+    struct Parts;
+    explicit SimTrigger(Parts parts, Post post);
+
     SimTriggerSettings settings_;
     std::chrono::steady_clock::time_point epoch_;
     std::shared_ptr<detail::SimTriggerHardware> hardware_;
-    std::unique_ptr<detail::PulseEngine> engine_;
 };
 
 }  // namespace sim

@@ -1,4 +1,4 @@
-#include "trigger/pulse_engine.hpp"
+#include "lidar/drivers/pulse_trigger.hpp"
 
 #include <poll.h>
 #include <sys/eventfd.h>
@@ -14,7 +14,7 @@
 #include <system_error>
 #include <utility>
 
-namespace lidar::drivers::detail {
+namespace lidar::drivers {
 namespace {
 
 // The last part of a pulse width is busy-waited rather than slept, so that short widths
@@ -70,8 +70,25 @@ void validate_pulse_timing(const std::string& who, double pulse_width_s, double 
     }
 }
 
-PulseEngine::PulseEngine(PulseEngineConfig config, Post post)
-    : config_(std::move(config)), post_(std::move(post)) {
+void PulseTriggerConfig::validate() const {
+    if (name.empty()) throw std::invalid_argument("pulse trigger: name must not be empty");
+    validate_pulse_timing(name, pulse_width_s, max_rate_hz);
+    if (!std::isfinite(time_scale) || time_scale < 1e-3 || time_scale > 1e4) {
+        throw std::invalid_argument(name + ": time_scale = " + number(time_scale) +
+                                    " must be within [0.001, 10000]");
+    }
+    if (monitor_interval < std::chrono::milliseconds(1)) {
+        throw std::invalid_argument(
+            name + ": monitor_interval = " + std::to_string(monitor_interval.count()) +
+            " ms must be at least 1 ms");
+    }
+}
+
+PulseTrigger::PulseTrigger(PulseTriggerConfig config, std::unique_ptr<TriggerLines> lines,
+                           Post post)
+    : config_(std::move(config)), post_(std::move(post)), hardware_(std::move(lines)) {
+    config_.validate();
+    if (!hardware_) throw std::invalid_argument(config_.name + ": no trigger lines");
     wake_fd_ = make_eventfd();
     try {
         notify_fd_ = make_eventfd();
@@ -81,35 +98,41 @@ PulseEngine::PulseEngine(PulseEngineConfig config, Post post)
     }
 }
 
-PulseEngine::~PulseEngine() {
+PulseTrigger::~PulseTrigger() {
     close();
     {
         std::lock_guard lock(listener_->mutex);
         listener_->listener = nullptr;
     }
-    if (thread_.joinable()) thread_.join();  // only if close() ran on the engine thread
+    if (thread_.joinable()) thread_.join();  // only if close() ran on the pulse thread
     ::close(wake_fd_);
     ::close(notify_fd_);
 }
 
-Status PulseEngine::open(std::unique_ptr<TriggerLines> lines) {
-    if (!lines) return make_error(errc::invalid_argument, config_.name + ": no lines to open");
+Status PulseTrigger::open() {
     std::lock_guard lock(mutex_);
     if (state_ != DeviceState::unconfigured) {
         return make_error(errc::busy, config_.name + ": already open");
     }
     if (thread_.joinable()) {
-        // Left by a close() that ran on the engine thread itself (from a listener).
+        // Left by a close() that ran on the pulse thread itself (from a listener).
         if (thread_.get_id() == std::this_thread::get_id()) {
             return make_error(errc::busy, config_.name + ": cannot reopen from the pulse thread");
         }
         thread_.join();
     }
-    if (Status off = lines->set_output(false); !off) return off;
-    Result<bool> inhibit = lines->read_inhibit();
-    if (!inhibit) return inhibit.error();
+    if (Status claimed = hardware_->claim(); !claimed) return claimed;
+    lines_ = hardware_.get();
+    if (Status off = lines_->set_output(false); !off) {
+        release_locked();
+        return off;
+    }
+    Result<bool> inhibit = lines_->read_inhibit();
+    if (!inhibit) {
+        release_locked();
+        return inhibit.error();
+    }
 
-    lines_ = std::move(lines);
     inhibit_fd_ = lines_->inhibit_event_fd();
     state_ = DeviceState::inactive;
     inhibited_ = inhibit.value();
@@ -124,8 +147,7 @@ Status PulseEngine::open(std::unique_ptr<TriggerLines> lines) {
     try {
         thread_ = std::thread([this] { run(); });
     } catch (const std::system_error& e) {
-        (void)lines_->set_output(false);
-        lines_.reset();
+        release_locked();
         inhibit_fd_ = -1;
         state_ = DeviceState::unconfigured;
         return make_error(e.code(), config_.name + ": cannot start the pulse thread");
@@ -133,21 +155,21 @@ Status PulseEngine::open(std::unique_ptr<TriggerLines> lines) {
     return {};
 }
 
-void PulseEngine::close() noexcept {
+void PulseTrigger::close() noexcept {
     std::thread engine_thread;
     {
         std::lock_guard lock(mutex_);
         quit_ = true;
         firing_ = false;
         single_pending_ = false;
-        // At once, whatever the engine thread is doing; it writes inactive again on its way out.
+        // At once, whatever the pulse thread is doing; it writes inactive again on its way out.
         if (lines_) (void)lines_->set_output(false);
         engine_thread = std::move(thread_);
     }
     wake();
     if (engine_thread.joinable()) {
         if (engine_thread.get_id() == std::this_thread::get_id()) {
-            // Called by a listener run inline on the engine thread: it leaves its loop once this
+            // Called by a listener run inline on the pulse thread: it leaves its loop once this
             // returns (quit_ is set) and is joined by open() or the destructor.
             std::lock_guard lock(mutex_);
             thread_ = std::move(engine_thread);
@@ -156,16 +178,24 @@ void PulseEngine::close() noexcept {
         }
     }
     std::lock_guard lock(mutex_);
-    if (lines_) {
-        (void)lines_->set_output(false);
-        lines_.reset();  // releases the lines
-    }
+    release_locked();
     inhibit_fd_ = -1;
     state_ = DeviceState::unconfigured;
     fault_.reset();
 }
 
-Status PulseEngine::check_can_fire(const char* what) const {
+void PulseTrigger::release_locked() noexcept {
+    if (lines_ == nullptr) return;
+    (void)lines_->set_output(false);
+    lines_->release();
+    lines_ = nullptr;
+}
+
+std::string PulseTrigger::describe() const {
+    return config_.name;
+}
+
+Status PulseTrigger::check_can_fire(const char* what) const {
     switch (state_) {
         case DeviceState::active:
             return {};
@@ -181,13 +211,13 @@ Status PulseEngine::check_can_fire(const char* what) const {
     return make_error(errc::not_open, config_.name + ": " + what + ": not open");
 }
 
-Status PulseEngine::arm() {
+Status PulseTrigger::arm() {
     std::lock_guard lock(mutex_);
     if (state_ == DeviceState::inactive) state_ = DeviceState::active;
     return check_can_fire("arm");
 }
 
-void PulseEngine::disarm() noexcept {
+void PulseTrigger::disarm() noexcept {
     Events events;
     {
         std::lock_guard lock(mutex_);
@@ -204,7 +234,7 @@ void PulseEngine::disarm() noexcept {
     deliver(std::move(events));
 }
 
-Status PulseEngine::start(double rate_hz) {
+Status PulseTrigger::start(double rate_hz) {
     Events events;
     Status result;
     {
@@ -214,8 +244,8 @@ Status PulseEngine::start(double rate_hz) {
         if (!(rate_hz >= kMinTriggerRateHz && rate_hz <= config_.max_rate_hz)) {
             return make_error(errc::invalid_argument,
                               config_.name + ": rate_hz = " + number(rate_hz) + " outside [" +
-                                  number(kMinTriggerRateHz) + ", " +
-                                  number(config_.max_rate_hz) + "] Hz");
+                                  number(kMinTriggerRateHz) + ", " + number(config_.max_rate_hz) +
+                                  "] Hz");
         }
         Result<bool> inhibit = read_inhibit_locked(events);
         if (!inhibit) {
@@ -236,7 +266,7 @@ Status PulseEngine::start(double rate_hz) {
     return result;
 }
 
-void PulseEngine::stop() noexcept {
+void PulseTrigger::stop() noexcept {
     {
         std::lock_guard lock(mutex_);
         stop_train_locked();
@@ -245,7 +275,7 @@ void PulseEngine::stop() noexcept {
     wake();
 }
 
-Status PulseEngine::fire_once() {
+Status PulseTrigger::fire_once() {
     Events events;
     Status result;
     {
@@ -271,11 +301,11 @@ Status PulseEngine::fire_once() {
     return result;
 }
 
-Status PulseEngine::recover() {
+Status PulseTrigger::recover() {
     Events events;
     {
         std::lock_guard lock(mutex_);
-        if (state_ == DeviceState::unconfigured || !lines_) {
+        if (state_ == DeviceState::unconfigured || lines_ == nullptr) {
             return make_error(errc::not_open, config_.name + ": recover: not open");
         }
         if (state_ != DeviceState::error) return {};
@@ -298,7 +328,7 @@ Status PulseEngine::recover() {
     return {};
 }
 
-TriggerStatus PulseEngine::status() const {
+TriggerStatus PulseTrigger::status() const {
     std::lock_guard lock(mutex_);
     TriggerStatus out;
     out.state = state_;
@@ -311,12 +341,12 @@ TriggerStatus PulseEngine::status() const {
     return out;
 }
 
-void PulseEngine::set_listener(Listener listener) {
+void PulseTrigger::set_listener(Listener listener) {
     std::lock_guard lock(listener_->mutex);
     listener_->listener = std::move(listener);
 }
 
-void PulseEngine::change_inputs(const std::function<void()>& change) {
+void PulseTrigger::change_inputs(const std::function<void()>& change) {
     Events events;
     {
         std::lock_guard lock(mutex_);
@@ -329,15 +359,15 @@ void PulseEngine::change_inputs(const std::function<void()>& change) {
     deliver(std::move(events));
 }
 
-void PulseEngine::wake() noexcept {
+void PulseTrigger::wake() noexcept {
     increment_eventfd(wake_fd_);
 }
 
-void PulseEngine::notify_inhibit_change() noexcept {
+void PulseTrigger::notify_inhibit_change() noexcept {
     increment_eventfd(notify_fd_);
 }
 
-void PulseEngine::deliver(Events events) noexcept {
+void PulseTrigger::deliver(Events events) noexcept {
     for (TriggerEvent& event : events) {
         try {
             post_([slot = listener_, e = std::move(event)] {
@@ -354,7 +384,7 @@ void PulseEngine::deliver(Events events) noexcept {
     }
 }
 
-PulseEngine::Clock::duration PulseEngine::real(double device_seconds) const noexcept {
+PulseTrigger::Clock::duration PulseTrigger::real(double device_seconds) const noexcept {
     // Saturates instead of overflowing: a double too large for the clock's integer ticks
     // converts to an undefined (in practice very negative) duration, which would make every
     // pulse due at once. A day is beyond any period or width that start() accepts, and
@@ -366,7 +396,7 @@ PulseEngine::Clock::duration PulseEngine::real(double device_seconds) const noex
     return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(real_s));
 }
 
-PulseEngine::Clock::time_point PulseEngine::next_pulse_due() const noexcept {
+PulseTrigger::Clock::time_point PulseTrigger::next_pulse_due() const noexcept {
     if (firing_) {
         Clock::time_point due = train_start_ + real(static_cast<double>(train_index_) / rate_hz_);
         if (any_pulse_) due = std::max(due, last_pulse_ + real(1.0 / rate_hz_));
@@ -377,11 +407,11 @@ PulseEngine::Clock::time_point PulseEngine::next_pulse_due() const noexcept {
     return Clock::time_point{};
 }
 
-void PulseEngine::stop_train_locked() noexcept {
+void PulseTrigger::stop_train_locked() noexcept {
     firing_ = false;
 }
 
-void PulseEngine::latch_inhibit_locked(Events& events) {
+void PulseTrigger::latch_inhibit_locked(Events& events) {
     if (!inhibited_) {
         inhibited_ = true;
         notify_inhibit_change();
@@ -397,7 +427,7 @@ void PulseEngine::latch_inhibit_locked(Events& events) {
     }
 }
 
-bool PulseEngine::drain_inhibit_locked(Events& events) {
+bool PulseTrigger::drain_inhibit_locked(Events& events) {
     Result<bool> asserting_edge = lines_->drain_inhibit_events();
     if (!asserting_edge) {
         enter_error(asserting_edge.error(), events);
@@ -407,7 +437,7 @@ bool PulseEngine::drain_inhibit_locked(Events& events) {
     return true;
 }
 
-Result<bool> PulseEngine::read_inhibit_locked(Events& events) {
+Result<bool> PulseTrigger::read_inhibit_locked(Events& events) {
     Result<bool> level = lines_->read_inhibit();
     if (!level) {
         enter_error(level.error(), events);
@@ -436,7 +466,7 @@ Result<bool> PulseEngine::read_inhibit_locked(Events& events) {
     return level;
 }
 
-void PulseEngine::enter_error(Error error, Events& events) noexcept {
+void PulseTrigger::enter_error(Error error, Events& events) noexcept {
     const bool was_firing = firing_;
     stop_train_locked();
     single_pending_ = false;
@@ -447,7 +477,7 @@ void PulseEngine::enter_error(Error error, Events& events) noexcept {
     if (was_firing) events.push_back({TriggerEvent::Kind::train_stopped, std::move(error)});
 }
 
-void PulseEngine::monitor_locked(Events& events) {
+void PulseTrigger::monitor_locked(Events& events) {
     if (state_ != DeviceState::inactive && state_ != DeviceState::active) return;
     if (!read_inhibit_locked(events)) return;
     // No pulse is in flight here (pulses are emitted on this thread): re-writing the
@@ -455,7 +485,7 @@ void PulseEngine::monitor_locked(Events& events) {
     if (Status off = lines_->set_output(false); !off) enter_error(off.error(), events);
 }
 
-void PulseEngine::pulse_locked(std::unique_lock<std::mutex>& lock, Events& events) {
+void PulseTrigger::pulse_locked(std::unique_lock<std::mutex>& lock, Events& events) {
     const bool train = firing_;
     // The pre-pulse check: state (checked by the caller, under this same lock) and the
     // inhibit input, read now from the line itself.
@@ -522,7 +552,7 @@ void PulseEngine::pulse_locked(std::unique_lock<std::mutex>& lock, Events& event
     if (woken && !quit_ && state_ == DeviceState::active) (void)read_inhibit_locked(events);
 }
 
-unsigned PulseEngine::wait_until(Clock::time_point until) noexcept {
+unsigned PulseTrigger::wait_until(Clock::time_point until) noexcept {
     pollfd fds[2] = {{wake_fd_, POLLIN, 0}, {inhibit_fd_, POLLIN, 0}};
     const nfds_t count = (inhibit_fd_ >= 0 && watch_inhibit_fd_) ? 2U : 1U;
     for (;;) {
@@ -554,7 +584,7 @@ unsigned PulseEngine::wait_until(Clock::time_point until) noexcept {
     }
 }
 
-void PulseEngine::run() noexcept {
+void PulseTrigger::run() noexcept {
     // 1 ns timer slack for this thread: wake-ups come on time instead of up to 50 us late.
     (void)::prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
     for (;;) {
@@ -577,7 +607,7 @@ void PulseEngine::run() noexcept {
     }
 }
 
-void PulseEngine::loop() {
+void PulseTrigger::loop() {
     std::unique_lock lock(mutex_);
     while (!quit_) {
         Events events;
@@ -617,4 +647,4 @@ void PulseEngine::loop() {
     if (lines_) (void)lines_->set_output(false);
 }
 
-}  // namespace lidar::drivers::detail
+}  // namespace lidar::drivers
