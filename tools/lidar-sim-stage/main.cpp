@@ -35,6 +35,7 @@ namespace {
 
 using lidar::drivers::sim::MechanismFault;
 using lidar::drivers::sim::SimAxisSettings;
+using lidar::drivers::sim::SimClock;
 using lidar::drivers::sim::SimStageMechanism;
 using lidar::tools::simstage::answer_request;
 using lidar::tools::simstage::decode_request;
@@ -51,12 +52,15 @@ constexpr const char* kUsage =
                        [--unit-id N] [--stop-bits 1|2] [--steps-per-um X]
                        [--velocity-um-s V] [--accel-um-s2 A] [--backlash-um B]
                        [--noise-um S] [--start-position-um P] [--seed N]
+                       [--time-scale X]
 
 A Modbus slave exposing the register map of one motor controller, backed by the
 simulated focus stage. Presets: oriental-az, leadshine-pr, applied-motion.
 --tcp HOST:PORT   listen on TCP (port 0 picks a free port; the real one is printed)
 --rtu DEVICE      serve Modbus RTU on a serial device or pseudo-terminal; answers are
                   paced at the wire time of --baud, since a pseudo-terminal has none
+--time-scale X    the mechanism moves X times faster than real time, X in [0.001, 10000]
+                  (default 1: real time); the link's timing stays real
 
 Prints "listening on ..." once ready. Commands on standard input, one per line:
   state              print the simulated mechanism's state
@@ -81,6 +85,7 @@ struct Options {
     int stop_bits = 1;
     int unit_id = 1;
     double steps_per_um = 0.0;
+    double time_scale = 1.0;
     SimAxisSettings mech;
 };
 
@@ -154,6 +159,11 @@ Options parse(int argc, char** argv) {
             o.mech.noise_um = number(a, v);
         } else if (a == "--start-position-um") {
             o.mech.start_position_um = number(a, v);
+        } else if (a == "--time-scale") {
+            o.time_scale = number(a, v);
+            if (!(o.time_scale >= SimClock::kMinTimeScale &&
+                  o.time_scale <= SimClock::kMaxTimeScale))
+                usage_error("--time-scale must be in [0.001, 10000], got '" + v + "'");
         } else if (a == "--seed") {
             o.mech.seed = static_cast<std::uint64_t>(integer(a, v));
         } else {
@@ -304,7 +314,8 @@ void serve(modbus_t* ctx, modbus_mapping_t* map, Emulation& emu, Faults& faults,
 
 int main(int argc, char** argv) {
     const Options o = parse(argc, argv);
-    auto mech = std::make_shared<SimStageMechanism>(o.mech);
+    auto mech =
+        std::make_shared<SimStageMechanism>(o.mech, std::make_shared<SimClock>(o.time_scale));
     auto emu = lidar::tools::simstage::make_emulation(o.preset, mech, o.steps_per_um);
     if (!emu)
         usage_error("unknown preset '" + o.preset +

@@ -56,8 +56,9 @@ std::uint64_t channel_seed(std::uint64_t base, std::size_t channel) {
 }  // namespace
 
 void SimDigitizerSettings::validate() const {
-    if (!(time_scale >= 0.0 && std::isfinite(time_scale))) {
-        reject("time_scale", num(time_scale), "finite and >= 0 (0: as fast as possible)");
+    if (!(time_scale == 0.0 ||
+          (time_scale >= SimClock::kMinTimeScale && time_scale <= SimClock::kMaxTimeScale))) {
+        reject("time_scale", num(time_scale), "0 (as fast as possible) or within [0.001, 10000]");
     }
     if (truth.sign != 1 && truth.sign != -1)
         reject("truth.sign", std::to_string(truth.sign), "+1 or -1");
@@ -79,9 +80,10 @@ void SimDigitizerSettings::validate() const {
 }
 
 struct SimDigitizer::Impl {
-    Impl(SimDigitizerSettings s, Post p)
+    Impl(SimDigitizerSettings s, Post p, std::shared_ptr<const SimClock> c)
         : settings(std::move(s)),
           post(std::move(p)),
+          clock(std::move(c)),
           channels(channels_of(settings)),
           thread([this] { run(); }) {}
 
@@ -96,6 +98,7 @@ struct SimDigitizer::Impl {
 
     const SimDigitizerSettings settings;
     const Post post;
+    const std::shared_ptr<const SimClock> clock;  // null: no pacing (time_scale 0)
     const std::vector<Channel> channels;
 
     mutable std::mutex mutex;
@@ -115,10 +118,10 @@ struct SimDigitizer::Impl {
     std::uint32_t corrupt = 0;
     std::uint64_t next_profile_index = 0;
     std::uint64_t progress_shots = 0;  // shots summed by the running acquisition (last look)
-    // Paced by the clock (no pulse counter, time_scale > 0): shots follow from the start.
+    // Paced by the clock (no pulse counter, a clock): shots follow from the start.
     bool progress_timed = false;
-    std::chrono::steady_clock::time_point progress_t0;
-    double progress_rate_hz = 0.0;
+    SimClock::time_point progress_t0;  // device time
+    double progress_rate_hz = 0.0;     // device time
     std::uint64_t progress_target = 0;
 
     struct CacheEntry {
@@ -176,6 +179,13 @@ struct SimDigitizer::Impl {
         return e;
     }
 
+    // Shots of a clock-paced acquisition that started at device time t0. Needs the clock.
+    std::uint64_t shots_since(SimClock::time_point t0, double rate_hz, std::uint64_t target) const {
+        const double elapsed_s = std::chrono::duration<double>(clock->now() - t0).count();
+        return std::min<std::uint64_t>(
+            target, static_cast<std::uint64_t>(std::max(0.0, elapsed_s) * rate_hz));
+    }
+
     FiberPosition position_now() const {
         return settings.position ? settings.position() : settings.fixed_position;
     }
@@ -215,20 +225,21 @@ struct SimDigitizer::Impl {
 
     // Worker thread, `mutex` not held.
     Result<AcquiredProfile> acquire_job(std::uint64_t id, const AcquisitionRequest& request) {
-        using clock = std::chrono::steady_clock;
+        using real_clock = std::chrono::steady_clock;
         AcquiredProfile p;
         p.start = std::chrono::system_clock::now();
-        const auto t0 = clock::now();
-        const auto give_up = t0 + request.timeout;
+        const auto give_up = real_clock::now() + request.timeout;  // real time
+        // Device time, when paced by the clock.
+        const SimClock::time_point t0 = clock ? clock->now() : SimClock::time_point{};
         const std::uint64_t target = request.shots;
-        const double rate_hz = settings.scene.laser().repetition_rate_hz() * settings.time_scale;
+        const double rate_hz = settings.scene.laser().repetition_rate_hz();  // device time
         const std::uint64_t pulses0 = settings.pulse_counter ? settings.pulse_counter() : 0;
         std::uint64_t summed = 0;
         bool early = false;
         {
             std::lock_guard lock(mutex);
             if (active_job != id) return error(errc::cancelled, "closed");
-            progress_timed = !settings.pulse_counter && settings.time_scale > 0.0;
+            progress_timed = !settings.pulse_counter && clock;
             progress_t0 = t0;
             progress_rate_hz = rate_hz;
             progress_target = target;
@@ -238,12 +249,10 @@ struct SimDigitizer::Impl {
                 const std::uint64_t now_count = settings.pulse_counter();
                 summed =
                     std::min<std::uint64_t>(target, now_count >= pulses0 ? now_count - pulses0 : 0);
-            } else if (settings.time_scale == 0.0) {
+            } else if (!clock) {
                 summed = target;
             } else {
-                const double elapsed_s = std::chrono::duration<double>(clock::now() - t0).count();
-                summed = std::min<std::uint64_t>(target,
-                                                 static_cast<std::uint64_t>(elapsed_s * rate_hz));
+                summed = shots_since(t0, rate_hz, target);
             }
             std::unique_lock lock(mutex);
             if (active_job != id || stopping) return error(errc::cancelled, "closed");
@@ -255,7 +264,7 @@ struct SimDigitizer::Impl {
                 early = true;
                 break;
             }
-            const auto now = clock::now();
+            const auto now = real_clock::now();
             if (now >= give_up) {
                 if (timeouts)
                     return error(errc::timeout, "no profile within the timeout (injected fault)");
@@ -269,10 +278,12 @@ struct SimDigitizer::Impl {
             auto next = give_up;
             if (settings.pulse_counter) {
                 next = std::min(next, now + std::chrono::milliseconds(2));
-            } else if (!timeouts && rate_hz > 0.0) {
+            } else if (!timeouts && clock && rate_hz > 0.0) {
+                // The real instant at which the clock reads the device time of the last shot.
                 const double done_s = static_cast<double>(target) / rate_hz;
-                const auto done_at = t0 + std::chrono::duration_cast<clock::duration>(
-                                              std::chrono::duration<double>(done_s));
+                const auto done_at =
+                    clock->to_real(t0 + std::chrono::duration_cast<SimClock::duration>(
+                                            std::chrono::duration<double>(std::min(done_s, 1e9))));
                 next = std::min(next, std::max(done_at, now + std::chrono::microseconds(100)));
             }
             wake.wait_until(lock, next, [&] {
@@ -322,10 +333,15 @@ struct SimDigitizer::Impl {
     }
 };
 
-SimDigitizer::SimDigitizer(SimDigitizerSettings settings, Post post) {
+SimDigitizer::SimDigitizer(SimDigitizerSettings settings, Post post,
+                           std::shared_ptr<const SimClock> clock) {
+    if (clock) settings.time_scale = clock->time_scale();
     settings.validate();
     if (!post) throw std::invalid_argument("sim.digitizer: the Post function is empty");
-    impl_ = std::make_unique<Impl>(std::move(settings), std::move(post));
+    if (!clock && settings.time_scale > 0.0) {
+        clock = std::make_shared<const SimClock>(settings.time_scale);
+    }
+    impl_ = std::make_unique<Impl>(std::move(settings), std::move(post), std::move(clock));
 }
 
 SimDigitizer::~SimDigitizer() {
@@ -448,10 +464,7 @@ std::uint64_t SimDigitizer::shots_so_far() const {
     const Impl& d = *impl_;
     if (d.active_job == 0) return 0;
     if (d.progress_timed && !d.timeouts) {
-        const double elapsed_s =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - d.progress_t0).count();
-        return std::min<std::uint64_t>(d.progress_target,
-                                       static_cast<std::uint64_t>(elapsed_s * d.progress_rate_hz));
+        return d.shots_since(d.progress_t0, d.progress_rate_hz, d.progress_target);
     }
     return d.progress_shots;
 }
@@ -491,6 +504,14 @@ model::ExpectedProfile SimDigitizer::expected_at(const FiberPosition& position,
 
 model::AlignmentValues SimDigitizer::alignment_at(const FiberPosition& position) const noexcept {
     return impl_->alignment_at(position);
+}
+
+const std::shared_ptr<const SimClock>& SimDigitizer::clock() const noexcept {
+    return impl_->clock;
+}
+
+const SimDigitizerSettings& SimDigitizer::settings() const noexcept {
+    return impl_->settings;
 }
 
 }  // namespace lidar::drivers::sim

@@ -33,8 +33,18 @@ void SimAxisSettings::validate() const {
         fail("start_position_um must lie strictly within the travel");
 }
 
-SimStageMechanism::SimStageMechanism(const SimAxisSettings& settings)
-    : s_(settings), last_(Clock::now()), rng_(settings.seed) {
+namespace {
+std::shared_ptr<const SimClock> or_real_time(std::shared_ptr<const SimClock> clock) {
+    return clock ? std::move(clock) : SimClock::real_time();
+}
+}  // namespace
+
+SimStageMechanism::SimStageMechanism(const SimAxisSettings& settings,
+                                     std::shared_ptr<const SimClock> clock)
+    : s_(settings),
+      clock_(or_real_time(std::move(clock))),
+      last_(clock_->now()),
+      rng_(settings.seed) {
     s_.validate();
     motor_ = s_.start_position_um;
     load_ = motor_;
@@ -95,10 +105,10 @@ void SimStageMechanism::step_locked(double dt) {
     if (load_ - motor_ > half) load_ = motor_ + half;
 }
 
-void SimStageMechanism::advance_locked(Clock::time_point now) {
+void SimStageMechanism::advance_locked(TimePoint now) {
     double elapsed = std::chrono::duration<double>(now - last_).count();
     double simulated = 0.0;
-    const Clock::time_point from = last_;
+    const TimePoint from = last_;
     last_ = now;
     while (elapsed > 0.0 && (moving_ || homing_)) {
         const double dt = std::min(kStepS, elapsed);
@@ -106,7 +116,7 @@ void SimStageMechanism::advance_locked(Clock::time_point now) {
         elapsed -= dt;
         simulated += dt;
         if (!moving_ && !homing_)
-            stopped_at_ = from + std::chrono::duration_cast<Clock::duration>(
+            stopped_at_ = from + std::chrono::duration_cast<SimClock::duration>(
                                      std::chrono::duration<double>(simulated));
     }
     if (!moving_ && !homing_) {
@@ -117,13 +127,13 @@ void SimStageMechanism::advance_locked(Clock::time_point now) {
 
 std::uint64_t SimStageMechanism::limit_hits() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     return limit_hits_;
 }
 
 void SimStageMechanism::command_move(double target_um) {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     if (alarm_) return;
     target_counter_ = target_um;
     if (stalled_) {  // the motor is blocked: the controller notices the deviation
@@ -144,7 +154,7 @@ void SimStageMechanism::command_move(double target_um) {
 
 void SimStageMechanism::command_stop() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     if (!moving_ && !homing_) return;
     // Decelerating stop: the new target is where a stop at full deceleration ends.
     homing_ = false;
@@ -156,7 +166,7 @@ void SimStageMechanism::command_stop() {
 
 void SimStageMechanism::command_home() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     if (alarm_) return;
     if (stalled_) {
         alarm_ = true;
@@ -172,7 +182,7 @@ void SimStageMechanism::command_home() {
 
 void SimStageMechanism::preset_position(double counter_um) {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     if (moving_ || homing_) return;
     counter_offset_ = counter_um - motor_;
     target_counter_ = counter_um;
@@ -180,7 +190,7 @@ void SimStageMechanism::preset_position(double counter_um) {
 
 void SimStageMechanism::reset_alarm() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     if (broken_) return;
     if (stalled_ && alarm_code_ == kStallAlarm) stalled_ = false;  // the obstruction cleared
     alarm_ = false;
@@ -189,7 +199,7 @@ void SimStageMechanism::reset_alarm() {
 
 MechanismState SimStageMechanism::state(bool clear_lost) {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     MechanismState st;
     double counter = motor_ + counter_offset_;
     if (s_.noise_um > 0.0) counter += std::normal_distribution<double>(0.0, s_.noise_um)(rng_);
@@ -211,13 +221,13 @@ MechanismState SimStageMechanism::state(bool clear_lost) {
 
 double SimStageMechanism::physical_position_um() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     return load_;
 }
 
 double SimStageMechanism::motor_position_um() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     return motor_;
 }
 
@@ -228,13 +238,14 @@ std::uint64_t SimStageMechanism::moves_started() {
 
 std::chrono::steady_clock::time_point SimStageMechanism::last_stop_time() {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
-    return stopped_at_;
+    advance_locked(clock_->now());
+    if (stopped_at_ == TimePoint{}) return {};
+    return clock_->to_real(stopped_at_);
 }
 
 void SimStageMechanism::inject(MechanismFault fault, double magnitude) {
     std::lock_guard lock(m_);
-    advance_locked(Clock::now());
+    advance_locked(clock_->now());
     switch (fault) {
         case MechanismFault::stall:
             stalled_ = true;

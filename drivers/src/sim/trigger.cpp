@@ -36,10 +36,10 @@ namespace {
 class SimTriggerLines final : public TriggerLines {
   public:
     SimTriggerLines(std::string name, std::shared_ptr<detail::SimTriggerHardware> hardware,
-                    double time_scale, double max_rate_hz)
+                    std::shared_ptr<const sim::SimClock> clock, double max_rate_hz)
         : name_(std::move(name)),
           hw_(std::move(hardware)),
-          time_scale_(time_scale),
+          clock_(std::move(clock)),
           shortest_allowed_s_(0.99 / max_rate_hz) {}
 
     Status set_output(bool active) override {
@@ -54,10 +54,9 @@ class SimTriggerLines final : public TriggerLines {
             if (hw_->inhibit.load() || hw_->has(sim::SimTriggerFault::stuck_inhibit_asserted)) {
                 ++hw_->pulses_while_inhibited;
             }
-            const auto now = std::chrono::steady_clock::now();
+            const sim::SimClock::time_point now = clock_->now();  // device time
             if (any_pulse_) {
-                const double interval_s =
-                    std::chrono::duration<double>(now - last_pulse_).count() * time_scale_;
+                const double interval_s = std::chrono::duration<double>(now - last_pulse_).count();
                 const double shortest = hw_->shortest_interval_s.load();
                 if (shortest == 0.0 || interval_s < shortest) hw_->shortest_interval_s = interval_s;
                 if (interval_s < shortest_allowed_s_) ++hw_->pulses_above_max_rate;
@@ -86,10 +85,10 @@ class SimTriggerLines final : public TriggerLines {
   private:
     std::string name_;
     std::shared_ptr<detail::SimTriggerHardware> hw_;
-    double time_scale_;
+    std::shared_ptr<const sim::SimClock> clock_;
     double shortest_allowed_s_;
     // Called with the trigger's mutex held, one call at a time: no atomics needed here.
-    std::chrono::steady_clock::time_point last_pulse_{};
+    sim::SimClock::time_point last_pulse_{};
     bool any_pulse_ = false;
 };
 
@@ -113,15 +112,20 @@ void SimTriggerSettings::validate() const {
 }
 
 // What the private constructor builds the PulseTrigger and the SimTrigger from: the
-// settings, validated before anything else, and the simulated hardware that the lines and
-// the SimTrigger share.
+// settings, validated before anything else, the clock, and the simulated hardware that
+// the lines and the SimTrigger share.
 struct SimTrigger::Parts {
     SimTriggerSettings settings;
+    std::shared_ptr<const SimClock> clock;
     std::shared_ptr<detail::SimTriggerHardware> hardware;
 
-    explicit Parts(SimTriggerSettings s)
-        : settings(std::move(s)), hardware(std::make_shared<detail::SimTriggerHardware>()) {
+    Parts(SimTriggerSettings s, std::shared_ptr<const SimClock> c)
+        : settings(std::move(s)),
+          clock(std::move(c)),
+          hardware(std::make_shared<detail::SimTriggerHardware>()) {
+        if (clock) settings.time_scale = clock->time_scale();
         settings.validate();
+        if (!clock) clock = std::make_shared<const SimClock>(settings.time_scale);
     }
 
     [[nodiscard]] PulseTriggerConfig config() const {
@@ -129,23 +133,24 @@ struct SimTrigger::Parts {
         config.name = settings.name;
         config.pulse_width_s = settings.pulse_width_s;
         config.max_rate_hz = settings.max_rate_hz;
-        config.time_scale = settings.time_scale;
+        config.time_scale = clock->time_scale();
         return config;
     }
 
     [[nodiscard]] std::unique_ptr<TriggerLines> lines() const {
-        return std::make_unique<SimTriggerLines>(settings.name, hardware, settings.time_scale,
+        return std::make_unique<SimTriggerLines>(settings.name, hardware, clock,
                                                  settings.max_rate_hz);
     }
 };
 
-SimTrigger::SimTrigger(SimTriggerSettings settings, Post post)
-    : SimTrigger(Parts(std::move(settings)), std::move(post)) {}
+SimTrigger::SimTrigger(SimTriggerSettings settings, Post post,
+                       std::shared_ptr<const SimClock> clock)
+    : SimTrigger(Parts(std::move(settings), std::move(clock)), std::move(post)) {}
 
 SimTrigger::SimTrigger(Parts parts, Post post)
     : PulseTrigger(parts.config(), parts.lines(), std::move(post)),
       settings_(std::move(parts.settings)),
-      epoch_(std::chrono::steady_clock::now()),
+      clock_(std::move(parts.clock)),
       hardware_(std::move(parts.hardware)) {}
 
 // Closed here already, not only by ~PulseTrigger(): no pulse thread outlives this part.
@@ -194,15 +199,11 @@ std::function<std::uint64_t()> SimTrigger::pulse_counter() const {
 }
 
 double SimTrigger::simulated_time_s() const noexcept {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_).count() *
-           settings_.time_scale;
+    return clock_->seconds();
 }
 
 std::function<double()> SimTrigger::simulated_clock() const {
-    return [epoch = epoch_, scale = settings_.time_scale] {
-        return std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch).count() *
-               scale;
-    };
+    return [clock = clock_] { return clock->seconds(); };
 }
 
 }  // namespace sim

@@ -9,10 +9,14 @@
 // axis: fiber decentre = (fiber_dx_m + x_um * 1e-6, fiber_dy_m + y_um * 1e-6). The beam
 // pointing tilt is the truth's tilt_x_rad, tilt_y_rad (model::AlignmentValues).
 //
-// Timing, like hardware: without a pulse counter an acquisition of N shots lasts
-// N / (repetition rate * time_scale) (time_scale 0: no waiting). With a pulse counter the
+// Timing, like hardware, in device time on a SimClock (sim/clock.hpp): the one given to
+// the constructor (shared with the simulated stage and trigger) or, without one, a clock
+// of its own at settings.time_scale. Without a pulse counter an acquisition of N shots
+// lasts N / repetition rate of device time, N / (repetition rate * time_scale) of real
+// time (time_scale 0 and no clock: no waiting at all). With a pulse counter the
 // acquisition sums exactly the pulses the trigger emits after it starts and ends with
-// errc::timeout when they do not arrive within the request's timeout.
+// errc::timeout when they do not arrive within the request's timeout. The request's
+// timeout is real time (the caller's patience, not the instrument's), whatever the scale.
 //
 // Faults on command: timeouts (acquisitions never finish and end with errc::timeout),
 // disconnect (everything fails with errc::disconnected until clear_faults(), then open()
@@ -30,6 +34,7 @@
 #include <functional>
 #include <lidar/drivers/digitizer.hpp>
 #include <lidar/drivers/executor.hpp>
+#include <lidar/drivers/sim/clock.hpp>
 #include <lidar/model/signal.hpp>
 #include <memory>
 #include <optional>
@@ -63,7 +68,9 @@ struct SimDigitizerSettings {
     std::optional<model::AnalogDetector> analog;
     DigitizerTruth truth;
     std::uint64_t seed = 1;  // profile k (from 0, since construction) uses seed + k
-    // 1: real time; K > 1: K times faster; 0: as fast as the model computes. >= 0, finite.
+    // 1: real time; K > 1: K times faster; 0: as fast as the model computes. 0 or within
+    // [1e-3, 1e4]. A clock given to the constructor replaces it (settings() reports the
+    // clock's).
     double time_scale = 1.0;
     // The stage's physical fiber position at the time of the acquisition. Empty: fixed at
     // fixed_position.
@@ -79,8 +86,11 @@ struct SimDigitizerSettings {
 
 class SimDigitizer final : public Digitizer {
   public:
-    // Throws std::invalid_argument (settings.validate(), empty post).
-    SimDigitizer(SimDigitizerSettings settings, Post post);
+    // clock: the simulated instrument's time; null: a clock of its own at
+    // settings.time_scale (none at time_scale 0). Throws std::invalid_argument
+    // (settings.validate(), empty post).
+    SimDigitizer(SimDigitizerSettings settings, Post post,
+                 std::shared_ptr<const SimClock> clock = nullptr);
     // Ends any acquisition with errc::cancelled and joins the driver's thread.
     ~SimDigitizer() override;
 
@@ -110,6 +120,10 @@ class SimDigitizer final : public Digitizer {
                                                      std::uint64_t shots) const;
     // The model's alignment (q, decentre, tilt) for a position. Does not throw.
     [[nodiscard]] model::AlignmentValues alignment_at(const FiberPosition& position) const noexcept;
+
+    // The clock acquisitions are paced on; null at time_scale 0 without a clock. Any thread.
+    [[nodiscard]] const std::shared_ptr<const SimClock>& clock() const noexcept;
+    [[nodiscard]] const SimDigitizerSettings& settings() const noexcept;
 
   private:
     struct Impl;

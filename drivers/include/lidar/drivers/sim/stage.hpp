@@ -12,12 +12,19 @@
 // power-on wherever the carriage is, and home_offset_um once homed at the home switch:
 // with the defaults (home switch at p = 0, offset 0) a homed counter equals p.
 //
-// Threading: every member function of SimStageMechanism is thread-safe. Time advances
-// with std::chrono::steady_clock (real time), integrated lazily at each call.
+// Time: the mechanism moves in device time, on the SimClock it is given (sim/clock.hpp;
+// shared with the simulated trigger and digitizer so that all three agree), integrated
+// lazily at each call. Without one it gets a real-time clock of its own: device time is
+// steady_clock time, as lidar-sim-stage runs by default. Speeds and accelerations are per
+// device second, so at time_scale 10 a 5000 um move at 5000 um/s takes about 0.1 s of
+// real time.
+//
+// Threading: every member function of SimStageMechanism is thread-safe.
 #include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <lidar/drivers/axis.hpp>
+#include <lidar/drivers/sim/clock.hpp>
 #include <memory>
 #include <mutex>
 #include <random>
@@ -71,7 +78,9 @@ struct MechanismState {
 
 class SimStageMechanism {
   public:
-    explicit SimStageMechanism(const SimAxisSettings& settings);
+    // clock: the simulated instrument's time; null: a real-time clock of its own.
+    explicit SimStageMechanism(const SimAxisSettings& settings,
+                               std::shared_ptr<const SimClock> clock = nullptr);
 
     // Controller commands, counter frame. A command while in alarm is ignored (as on the
     // hardware: reset the alarm first).
@@ -92,21 +101,27 @@ class SimStageMechanism {
     // Times the carriage ran onto a limit switch since construction: the motion layer's
     // soft limits should keep this at 0.
     std::uint64_t limit_hits();
-    // When the axis last came to rest (steady_clock, which is CLOCK_MONOTONIC and so
-    // comparable between processes on one machine): for latency measurements.
+    // When the axis last came to rest, in real time whatever the clock's scale
+    // (steady_clock, which is CLOCK_MONOTONIC and so comparable between processes on one
+    // machine): for latency measurements. The epoch of steady_clock before the first stop.
+    // clock().from_real() gives the device time of that instant.
     std::chrono::steady_clock::time_point last_stop_time();
+
+    // The clock the mechanism moves on.
+    [[nodiscard]] const std::shared_ptr<const SimClock>& clock() const noexcept { return clock_; }
 
     void inject(MechanismFault fault, double magnitude = 0.0);
     const SimAxisSettings& settings() const { return s_; }
 
   private:
-    using Clock = std::chrono::steady_clock;
-    void advance_locked(Clock::time_point now);
+    using TimePoint = SimClock::time_point;  // device time
+    void advance_locked(TimePoint now);
     void step_locked(double dt_s);
 
     const SimAxisSettings s_;
+    const std::shared_ptr<const SimClock> clock_;
     std::mutex m_;
-    Clock::time_point last_;
+    TimePoint last_;
     double motor_ = 0.0;           // physical
     double load_ = 0.0;            // physical, after backlash
     double velocity_ = 0.0;        // um/s
@@ -126,7 +141,7 @@ class SimStageMechanism {
     bool limit_neg_ = false;
     std::uint64_t moves_ = 0;
     std::uint64_t limit_hits_ = 0;
-    Clock::time_point stopped_at_{};
+    TimePoint stopped_at_{};  // device time; {} before the first stop
     std::mt19937_64 rng_;
 };
 

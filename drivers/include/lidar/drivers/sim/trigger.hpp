@@ -10,10 +10,14 @@
 //   whether the inhibit input was asserted then (pulses_while_inhibited(): must stay 0);
 // - faults injected on command (inject_fault()), each of which sends the driver to its
 //   error state with a clear Error; recover() works once clear_fault() was called;
-// - time_scale: device time runs time_scale times faster than real time (1 = real time;
-//   100 = a 100 Hz train emits 10 000 pulses per real second, and a 10 us pulse lasts
-//   100 ns). The trigger never bunches pulses to catch up: when the machine cannot keep
-//   up with rate * time_scale, pulses are skipped, so keep that product below ~20 kHz.
+// - time: rates and widths are device time on a SimClock (sim/clock.hpp), the one given
+//   to the constructor (shared with the simulated stage and digitizer) or, without one,
+//   a clock of its own at settings.time_scale. Device time runs time_scale times faster
+//   than real time (1 = real time; 100 = a 100 Hz train emits 10 000 pulses per real
+//   second, and a 10 us pulse lasts 100 ns): each pulse is due when the clock reads its
+//   device deadline, and the output line measures the intervals on the clock. The
+//   trigger never bunches pulses to catch up: when the machine cannot keep up with
+//   rate * time_scale, pulses are skipped, so keep that product below ~20 kHz.
 //
 // Threading: as LaserTrigger; the simulated-hardware functions may be called from any
 // thread. Only the constructor throws (std::invalid_argument for bad settings).
@@ -21,6 +25,7 @@
 #include <cstdint>
 #include <functional>
 #include <lidar/drivers/pulse_trigger.hpp>
+#include <lidar/drivers/sim/clock.hpp>
 #include <memory>
 #include <string>
 
@@ -49,7 +54,9 @@ struct SimTriggerSettings {
     std::string name = "sim trigger";  // starts every message
     double pulse_width_s = 10e-6;      // device time
     double max_rate_hz = 100.0;        // device time
-    double time_scale = 1.0;           // device time per real time, within [1e-3, 1e4]
+    // Device time per real time, within [1e-3, 1e4], for a clock of the trigger's own; a
+    // clock given to the constructor replaces it (settings() then reports the clock's).
+    double time_scale = 1.0;
 
     // Throws std::invalid_argument naming the field and the allowed range.
     void validate() const;
@@ -57,8 +64,10 @@ struct SimTriggerSettings {
 
 class SimTrigger final : public PulseTrigger {
   public:
-    // Throws std::invalid_argument for bad settings.
-    SimTrigger(SimTriggerSettings settings, Post post);
+    // clock: the simulated instrument's time; null: a clock of its own at
+    // settings.time_scale, started now. Throws std::invalid_argument for bad settings.
+    SimTrigger(SimTriggerSettings settings, Post post,
+               std::shared_ptr<const SimClock> clock = nullptr);
     ~SimTrigger() override;  // close(): output inactive
 
     // The LaserTrigger functions and inhibit_event_fd() are PulseTrigger's.
@@ -87,10 +96,13 @@ class SimTrigger final : public PulseTrigger {
     // A thread-safe callable returning pulses_emitted(), for a simulated digitizer. It
     // stays valid (and keeps the last count) after this SimTrigger is destroyed.
     [[nodiscard]] std::function<std::uint64_t()> pulse_counter() const;
-    // The simulated clock: device seconds since construction (real time * time_scale).
+    // The simulated clock: device seconds since its epoch (real time * time_scale; the
+    // epoch is this trigger's construction when it has a clock of its own).
     [[nodiscard]] double simulated_time_s() const noexcept;
     // The same clock as a callable that stays valid after this SimTrigger is destroyed.
     [[nodiscard]] std::function<double()> simulated_clock() const;
+    // The clock itself, to share with the other simulated drivers.
+    [[nodiscard]] const std::shared_ptr<const SimClock>& clock() const noexcept { return clock_; }
     [[nodiscard]] const SimTriggerSettings& settings() const noexcept { return settings_; }
 
   private:
@@ -98,7 +110,7 @@ class SimTrigger final : public PulseTrigger {
     explicit SimTrigger(Parts parts, Post post);
 
     SimTriggerSettings settings_;
-    std::chrono::steady_clock::time_point epoch_;
+    std::shared_ptr<const SimClock> clock_;
     std::shared_ptr<detail::SimTriggerHardware> hardware_;
 };
 
