@@ -110,6 +110,16 @@ class FocusStage::AxisWorker {
 
     void recover(StatusHandler done) { enqueue(RecoverCmd{std::move(done)}); }
 
+    // Halts, then (after whatever is queued) stops the controller and drops the link.
+    void close() noexcept {
+        halt();
+        try {
+            enqueue(CloseCmd{});
+        } catch (...) {
+            // No memory for the command: the halt above still stopped the axis.
+        }
+    }
+
     void halt() noexcept {
         std::deque<Command> dropped;
         {
@@ -167,7 +177,8 @@ class FocusStage::AxisWorker {
         StatusHandler done;
     };
     struct StopCmd {};
-    using Command = std::variant<OpenCmd, MoveCmd, HomeCmd, SyncCmd, RecoverCmd, StopCmd>;
+    struct CloseCmd {};
+    using Command = std::variant<OpenCmd, MoveCmd, HomeCmd, SyncCmd, RecoverCmd, StopCmd, CloseCmd>;
 
     static std::uint64_t next_id() {
         static std::atomic<std::uint64_t> counter{0};
@@ -242,7 +253,7 @@ class FocusStage::AxisWorker {
                     d.kind = MotionKind::home;
                     d.result = e;
                     deliver(std::move(c.done), std::move(d));
-                } else if constexpr (std::is_same_v<T, StopCmd>) {
+                } else if constexpr (std::is_same_v<T, StopCmd> || std::is_same_v<T, CloseCmd>) {
                     // nothing to report
                 } else {
                     deliver_status(std::move(c.done), Status(e));
@@ -364,6 +375,8 @@ class FocusStage::AxisWorker {
                 } else if constexpr (std::is_same_v<T, StopCmd>) {
                     if (opened_ && c_->connected()) stop_and_settle();
                     idle_reference_.reset();
+                } else if constexpr (std::is_same_v<T, CloseCmd>) {
+                    do_close();
                 } else {
                     deliver_status(std::move(c.done), do_recover());
                 }
@@ -772,8 +785,9 @@ class FocusStage::AxisWorker {
         // inside them, like every target.
         const double declared = position_um.value_or(rb->position_um + offset_um_);
         if (declared < s_.min_um || declared > s_.max_um)
-            return err(errc::soft_limit, fmt::format("sync position {} um outside the soft limits {}",
-                                                     fmt_um(declared), limits_text()));
+            return err(errc::soft_limit,
+                       fmt::format("sync position {} um outside the soft limits {}",
+                                   fmt_um(declared), limits_text()));
         if (position_um) {
             if (caps_.can_set_position) {
                 if (Status st = c_->set_position(*position_um); !st) {
@@ -794,6 +808,21 @@ class FocusStage::AxisWorker {
             s.untrusted_reason.clear();
         });
         return {};
+    }
+
+    void do_close() {
+        if (c_->connected()) {
+            (void)c_->stop();
+            c_->disconnect();
+        }
+        opened_ = false;
+        fault_is_link_ = false;
+        offset_um_ = 0.0;
+        update([](AxisSnapshot& s) {
+            s.state = DeviceState::unconfigured;
+            s.fault.reset();
+        });
+        distrust("closed: open, then home or sync");
     }
 
     Status do_recover() {
@@ -867,6 +896,49 @@ FocusStage::~FocusStage() {
     workers_.clear();
 }
 
+namespace {
+
+// "axis z: <message>", unless the message already starts with it.
+Error on_axis(Axis axis, const Error& e) {
+    const std::string prefix = fmt::format("axis {}: ", to_string(axis));
+    if (e.message.rfind(prefix, 0) == 0) return e;
+    return make_error(e.code, prefix + e.message);
+}
+
+// Completes `done` once `count` axis operations have: with the first error, or ok.
+class AxisJoin {
+  public:
+    AxisJoin(std::size_t count, FocusStage::StatusHandler done)
+        : state_(std::make_shared<State>()) {
+        state_->left = count;
+        state_->done = std::move(done);
+    }
+    FocusStage::StatusHandler handler(Axis axis) const {
+        return [state = state_, axis](Status st) {
+            bool last = false;
+            {
+                std::lock_guard lock(state->m);
+                if (!st && !state->first_error) state->first_error = on_axis(axis, st.error());
+                last = --state->left == 0;
+            }
+            if (last && state->done) {
+                state->done(state->first_error ? Status(*state->first_error) : Status{});
+            }
+        };
+    }
+
+  private:
+    struct State {
+        std::mutex m;
+        std::size_t left = 0;
+        std::optional<Error> first_error;
+        FocusStage::StatusHandler done;
+    };
+    std::shared_ptr<State> state_;
+};
+
+}  // namespace
+
 FocusStage::AxisWorker& FocusStage::worker(Axis axis) const {
     for (const auto& w : workers_)
         if (w->settings().axis == axis) return *w;
@@ -874,26 +946,64 @@ FocusStage::AxisWorker& FocusStage::worker(Axis axis) const {
 }
 
 void FocusStage::open(StatusHandler done) {
-    struct Join {
-        std::mutex m;
-        std::size_t left;
-        std::optional<Status> first_error;
-        StatusHandler done;
-    };
-    auto join = std::make_shared<Join>();
-    join->left = workers_.size();
-    join->done = std::move(done);
+    const AxisJoin join(workers_.size(), std::move(done));
+    for (auto& w : workers_) w->open(join.handler(w->settings().axis));
+}
+
+void FocusStage::close() noexcept {
+    for (auto& w : workers_) w->close();
+}
+
+void FocusStage::recover(StatusHandler done) {
+    std::vector<AxisWorker*> faulted;
+    bool unconfigured = false;
     for (auto& w : workers_) {
-        w->open([join](Status st) {
-            bool last = false;
-            {
-                std::lock_guard lock(join->m);
-                if (!st && !join->first_error) join->first_error = st;
-                last = --join->left == 0;
-            }
-            if (last && join->done) join->done(join->first_error.value_or(Status{}));
-        });
+        const DeviceState s = w->snapshot().state;
+        if (s == DeviceState::error) faulted.push_back(w.get());
+        if (s == DeviceState::unconfigured) unconfigured = true;
     }
+    if (faulted.empty()) {
+        Status result;
+        if (unconfigured) result = make_error(errc::not_open, "stage: recover: not open");
+        if (done) post_([done = std::move(done), result = std::move(result)] { done(result); });
+        return;
+    }
+    const AxisJoin join(faulted.size(), std::move(done));
+    for (AxisWorker* w : faulted) w->recover(join.handler(w->settings().axis));
+}
+
+DeviceState FocusStage::state() const {
+    bool unconfigured = false;
+    bool all_active = true;
+    for (const auto& w : workers_) {
+        const DeviceState s = w->snapshot().state;
+        if (s == DeviceState::error) return DeviceState::error;
+        unconfigured = unconfigured || s == DeviceState::unconfigured;
+        all_active = all_active && s == DeviceState::active;
+    }
+    if (unconfigured) return DeviceState::unconfigured;
+    return all_active ? DeviceState::active : DeviceState::inactive;
+}
+
+std::optional<Error> FocusStage::fault() const {
+    for (const auto& w : workers_) {
+        const AxisSnapshot s = w->snapshot();
+        if (s.state == DeviceState::error) {
+            return on_axis(s.axis,
+                           s.fault.value_or(make_error(errc::faulted, "in its error state")));
+        }
+    }
+    return std::nullopt;
+}
+
+std::string FocusStage::describe() const {
+    std::string out = "focus stage (";
+    for (std::size_t i = 0; i < workers_.size(); ++i) {
+        if (i > 0) out += ", ";
+        out += fmt::format("{}: {}", to_string(workers_[i]->settings().axis),
+                           workers_[i]->snapshot().controller);
+    }
+    return out + ")";
 }
 
 namespace {

@@ -648,6 +648,24 @@ DigitizerStatus LicelDigitizer::status() const {
     return s;
 }
 
+void LicelDigitizer::recover(Done done) {
+    Impl& d = *impl_;
+    const DeviceState state = status().state;
+    if (state == DeviceState::error) {
+        open(std::move(done));
+        return;
+    }
+    Status result;
+    if (state != DeviceState::active) {
+        result = make_error(errc::not_open, d.source + ": recover: not open");
+    }
+    if (done) d.post([done = std::move(done), result = std::move(result)] { done(result); });
+}
+
+std::string LicelDigitizer::describe() const {
+    return impl_->source;
+}
+
 std::optional<LicelRecorderType> LicelDigitizer::recorder_type() const {
     std::lock_guard lock(impl_->mutex);
     return impl_->type;

@@ -506,6 +506,23 @@ model::AlignmentValues SimDigitizer::alignment_at(const FiberPosition& position)
     return impl_->alignment_at(position);
 }
 
+void SimDigitizer::recover(Done done) {
+    Impl& d = *impl_;
+    const DeviceState state = status().state;
+    if (state == DeviceState::error) {
+        open(std::move(done));
+        return;
+    }
+    Status result;
+    if (state != DeviceState::active) result = d.error(errc::not_open, "recover: not open");
+    if (done) d.post([done = std::move(done), result = std::move(result)] { done(result); });
+}
+
+std::string SimDigitizer::describe() const {
+    const std::string& source = impl_->settings.source;
+    return source == "sim" ? std::string("sim digitizer") : "sim digitizer " + source;
+}
+
 const std::shared_ptr<const SimClock>& SimDigitizer::clock() const noexcept {
     return impl_->clock;
 }

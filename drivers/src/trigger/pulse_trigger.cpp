@@ -195,6 +195,19 @@ std::string PulseTrigger::describe() const {
     return config_.name;
 }
 
+void PulseTrigger::open(Done done) {
+    complete(std::move(done), open());
+}
+
+void PulseTrigger::recover(Done done) {
+    complete(std::move(done), recover());
+}
+
+void PulseTrigger::complete(Done done, Status result) {
+    if (!done) return;
+    post_([done = std::move(done), result = std::move(result)] { done(result); });
+}
+
 Status PulseTrigger::check_can_fire(const char* what) const {
     switch (state_) {
         case DeviceState::active:

@@ -5,9 +5,13 @@
 // construction; the driver does its I/O on its own thread (or asynchronously), never on
 // the caller's event loop. Every operation completes exactly once, with a value or an
 // Error: a timeout, a lost link or a cancel() are errors, never a hang.
+//
+// Device (device.hpp): recover(done) reopens a digitizer in its error state (as open()
+// does); state() and fault() are status()'s.
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <lidar/drivers/device.hpp>
 #include <lidar/drivers/executor.hpp>
 #include <lidar/drivers/lifecycle.hpp>
 #include <lidar/drivers/result.hpp>
@@ -44,14 +48,9 @@ struct DigitizerStatus {
     std::optional<Error> fault;
 };
 
-class Digitizer {
+class Digitizer : public Device {
   public:
-    virtual ~Digitizer() = default;
-    Digitizer() = default;
-    Digitizer(const Digitizer&) = delete;
-    Digitizer& operator=(const Digitizer&) = delete;
-
-    using OpenHandler = std::function<void(Status)>;
+    using OpenHandler = Done;
     using ProfileHandler = std::function<void(Result<AcquiredProfile>)>;
 
     // unconfigured/error -> active (or error, with the reason).
@@ -64,6 +63,9 @@ class Digitizer {
     // Ends the running acquisition (if any) with errc::cancelled.
     virtual void cancel() noexcept = 0;
     [[nodiscard]] virtual DigitizerStatus status() const = 0;
+
+    [[nodiscard]] DeviceState state() const override { return status().state; }
+    [[nodiscard]] std::optional<Error> fault() const override { return status().fault; }
 };
 
 }  // namespace lidar::drivers

@@ -13,6 +13,9 @@
 // active:   commands accepted.
 // error:    a fault was seen (link lost, alarm, stuck input); no command is accepted
 //           except recover() and close(); outputs are safe.
+//
+// device.hpp states it as the Device interface that the stage, the laser trigger and the
+// digitizer implement.
 #include <string_view>
 
 namespace lidar::drivers {

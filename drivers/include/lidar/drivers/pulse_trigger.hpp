@@ -129,14 +129,19 @@ class PulseTrigger : public LaserTrigger {
     [[nodiscard]] TriggerStatus status() const final;
     void set_listener(Listener listener) final;
 
+    // Device: open() and recover() above, their result delivered through Post.
+    void open(Done done) final;
+    void recover(Done done) final;
+
     // A file descriptor (valid for this object's whole life) that becomes readable when the
     // trigger sees the inhibit input change; read 8 bytes to reset it, then ask status().
     // It is not the kernel's edge-event fd: that one is read by the pulse thread, and two
     // readers would steal each other's edges. Any thread.
     [[nodiscard]] int inhibit_event_fd() const noexcept { return notify_fd_; }
 
-    // The configuration's name: "gpio trigger gpiochip0 out 17 / inhibit 18". Any thread.
-    [[nodiscard]] std::string describe() const;
+    // Device: the configuration's name, "gpio trigger gpiochip0 out 17 / inhibit 18". Any
+    // thread.
+    [[nodiscard]] std::string describe() const final;
     [[nodiscard]] const PulseTriggerConfig& config() const noexcept { return config_; }
 
     // For simulated inputs: runs change() with the trigger's mutex held, then (still under
@@ -159,6 +164,7 @@ class PulseTrigger : public LaserTrigger {
     void wake() noexcept;
     void notify_inhibit_change() noexcept;
     void deliver(Events events) noexcept;
+    void complete(Done done, Status result);
 
     // The helpers below run with mutex_ held.
     [[nodiscard]] Status check_can_fire(const char* what) const;

@@ -27,10 +27,15 @@
 // Threading: every public member function is non-blocking and may be called from any
 // thread (typically the daemon's event loop). Each axis has its own worker thread that
 // makes the blocking controller calls. Throws only from the constructor (bad settings).
+//
+// Device (device.hpp): the stage is one device over its axes. open() connects every axis,
+// recover() recovers every axis in its error state, close() halts every axis and drops
+// its link; state() is the worst of the axes' and fault() the first axis fault.
 #include <chrono>
 #include <cstdint>
 #include <functional>
 #include <lidar/drivers/axis.hpp>
+#include <lidar/drivers/device.hpp>
 #include <lidar/drivers/executor.hpp>
 #include <lidar/drivers/lifecycle.hpp>
 #include <lidar/drivers/result.hpp>
@@ -96,10 +101,10 @@ struct AxisSnapshot {
     std::string untrusted_reason;     // "connected", "power loss", "stall", ...
 };
 
-class FocusStage {
+class FocusStage : public Device {
   public:
     using MoveHandler = std::function<void(const MoveDone&)>;
-    using StatusHandler = std::function<void(Status)>;
+    using StatusHandler = Done;
     using SnapshotListener = std::function<void(const AxisSnapshot&)>;
 
     // Throws std::invalid_argument on bad settings, duplicate axes, no z axis or a null
@@ -107,13 +112,15 @@ class FocusStage {
     FocusStage(std::vector<AxisSetup> axes, Post post);
     // Halts every axis (decelerating stop), ends running moves with errc::cancelled and
     // joins the workers; their MoveDone handlers are posted before it returns.
-    ~FocusStage();
-    FocusStage(const FocusStage&) = delete;
-    FocusStage& operator=(const FocusStage&) = delete;
+    ~FocusStage() override;
 
     // Connects every axis; done(ok) once all are connected, or the first error (the axes
     // keep trying to connect with backoff).
-    void open(StatusHandler done);
+    void open(StatusHandler done) override;
+    // Halts every axis (queued and running moves end with errc::cancelled), then on each
+    // axis's thread stops the controller and drops the link: the axes become unconfigured
+    // and untrusted, and no longer reconnect until open(). Returns at once.
+    void close() noexcept override;
 
     // Absolute move. Returns the id that its MoveDone carries.
     std::uint64_t move(Axis axis, double target_um, MoveHandler done);
@@ -130,6 +137,16 @@ class FocusStage {
     // Clears a latched fault: resets the controller alarm, reconnects if needed. The
     // position stays untrusted.
     void recover(Axis axis, StatusHandler done);
+    // Device: recover(axis) for every axis in its error state; done(ok) at once when none
+    // is, errc::not_open before open(). Errors name the axis ("axis z: ...").
+    void recover(StatusHandler done) override;
+
+    // Device: the worst state of the axes (error, then unconfigured, then inactive, then
+    // active), the first axis fault as "axis z: ...", and "focus stage (z: <controller>,
+    // x: <controller>)".
+    [[nodiscard]] DeviceState state() const override;
+    [[nodiscard]] std::optional<Error> fault() const override;
+    [[nodiscard]] std::string describe() const override;
 
     [[nodiscard]] std::vector<Axis> axes() const;
     [[nodiscard]] bool has_axis(Axis axis) const noexcept;

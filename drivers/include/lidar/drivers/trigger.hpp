@@ -14,8 +14,12 @@
 // Threading: all member functions are non-blocking and may be called from the caller's
 // event loop; pulses are timed on the driver's own thread, independent of that loop's
 // load. Events are delivered through the Post given at construction.
+//
+// Device (device.hpp): open(done) and recover(done) are open() and recover() with their
+// result delivered through Post; state() and fault() are status()'s.
 #include <cstdint>
 #include <functional>
+#include <lidar/drivers/device.hpp>
 #include <lidar/drivers/executor.hpp>
 #include <lidar/drivers/lifecycle.hpp>
 #include <lidar/drivers/result.hpp>
@@ -48,12 +52,11 @@ struct TriggerEvent {
     std::optional<Error> error;
 };
 
-class LaserTrigger {
+class LaserTrigger : public Device {
   public:
-    virtual ~LaserTrigger() = default;
-    LaserTrigger() = default;
-    LaserTrigger(const LaserTrigger&) = delete;
-    LaserTrigger& operator=(const LaserTrigger&) = delete;
+    // The Device forms beside the synchronous ones below.
+    using Device::open;
+    using Device::recover;
 
     // unconfigured -> inactive: claims the lines, output driven inactive.
     virtual Status open() = 0;
@@ -65,7 +68,8 @@ class LaserTrigger {
     virtual void disarm() noexcept = 0;
     // Starts a pulse train at rate_hz, which must lie within [kMinTriggerRateHz, the
     // driver's max_rate_hz]: anything else (0, negative, NaN, 1e-300, above the maximum) is
-    // errc::invalid_argument and nothing fires. errc::not_armed, errc::inhibited, errc::faulted, errc::invalid_argument.
+    // errc::invalid_argument and nothing fires. errc::not_armed, errc::inhibited, errc::faulted,
+    // errc::invalid_argument.
     virtual Status start(double rate_hz) = 0;
     virtual void stop() noexcept = 0;
     // One pulse, with the same checks as start().
@@ -75,6 +79,9 @@ class LaserTrigger {
     [[nodiscard]] virtual TriggerStatus status() const = 0;
     // Replaces the event listener (may be empty). Called through Post.
     virtual void set_listener(std::function<void(const TriggerEvent&)> listener) = 0;
+
+    [[nodiscard]] DeviceState state() const override { return status().state; }
+    [[nodiscard]] std::optional<Error> fault() const override { return status().fault; }
 };
 
 }  // namespace lidar::drivers

@@ -75,6 +75,10 @@ class LicelDigitizer final : public Digitizer {
     void acquire(const AcquisitionRequest& request, ProfileHandler done) override;
     void cancel() noexcept override;
     [[nodiscard]] DigitizerStatus status() const override;
+    // Device: open() again (reconnect) when in the error state.
+    void recover(Done done) override;
+    // "licel 10.0.0.2:2055 TR0".
+    [[nodiscard]] std::string describe() const override;
 
     // Any thread. The recorder type read at open() (nullopt before a successful open).
     [[nodiscard]] std::optional<LicelRecorderType> recorder_type() const;

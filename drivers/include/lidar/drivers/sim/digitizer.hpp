@@ -99,6 +99,11 @@ class SimDigitizer final : public Digitizer {
     void acquire(const AcquisitionRequest& request, ProfileHandler done) override;
     void cancel() noexcept override;
     [[nodiscard]] DigitizerStatus status() const override;
+    // Device: open() again when in the error state (a disconnect clears with
+    // clear_faults() first).
+    void recover(Done done) override;
+    // "sim digitizer", or "sim digitizer <source>" for another source name.
+    [[nodiscard]] std::string describe() const override;
 
     // Ends the running acquisition now with a profile of the shots summed so far (at least
     // one), as a recorder's STOP does; no effect when none runs. Any thread.
