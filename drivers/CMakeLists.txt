@@ -36,7 +36,7 @@ target_include_directories(lidar_drivers
 target_compile_features(lidar_drivers PUBLIC cxx_std_20)
 # The entries read their tables through the public config-section API (lidar::config_section).
 target_link_libraries(lidar_drivers
-  PUBLIC lidar::model Threads::Threads
+  PUBLIC lidar::core lidar::model Threads::Threads
   PRIVATE lidar::config_section fmt::fmt Boost::headers PkgConfig::LIBMODBUS PkgConfig::LIBUSB
           PkgConfig::LIBGPIOD)
 lidar_set_warnings(lidar_drivers)

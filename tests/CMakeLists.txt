@@ -16,6 +16,7 @@ add_executable(model_tests
   model/focus_test.cpp
   model/plan_test.cpp
   model/monitor_test.cpp
+  model/options_test.cpp
 )
 # geometry_test reaches the model's private geometry header (templated plane geometry).
 target_include_directories(model_tests PRIVATE ${PROJECT_SOURCE_DIR}/model/src)
@@ -23,6 +24,7 @@ target_link_libraries(model_tests PRIVATE lidar::model GTest::gtest_main)
 lidar_set_warnings(model_tests)
 gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
 
+add_subdirectory(core)
 add_subdirectory(tools)
 add_subdirectory(drivers)
 add_subdirectory(config)

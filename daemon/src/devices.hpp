@@ -10,6 +10,8 @@
 #include <lidar/drivers/registry.hpp>
 #include <lidar/drivers/stage.hpp>
 #include <lidar/drivers/trigger.hpp>
+#include <array>
+#include <lidar/drivers/device.hpp>
 #include <memory>
 #include <string>
 #include <utility>
@@ -25,6 +27,10 @@ struct Devices {
     std::unique_ptr<drivers::Digitizer> digitizer;
     drivers::RecorderInfo recorder;  // what the digitizer's driver knows of the recorder
 
+    // Every device with its name for messages, as one lifecycle (lidar/drivers/device.hpp).
+    [[nodiscard]] std::array<std::pair<std::string, drivers::Device*>, 3> all() const {
+        return {{{"laser trigger", trigger.get()}, {"stage", stage.get()}, {"digitizer", digitizer.get()}}};
+    }
     // Device seconds per real second: the back-ends' (a simulator's time_scale), else 1.
     [[nodiscard]] double time_scale() const noexcept;
     // Some device runs on a back-end (the simulator): for status.get's "simulated".

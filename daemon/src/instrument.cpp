@@ -288,15 +288,10 @@ void Instrument::clear_fault(std::function<void(proto::Result<json::object>)> re
         reply(rpc(proto::kBusy, "a fault.clear is in progress"));
         return;
     }
-    if (dev_->trigger->status().state == drivers::DeviceState::error) {
-        if (Status st = dev_->trigger->recover(); !st)
-            return reply(proto::device_error(
-                st.error().code, "the laser trigger's fault persists: " + st.error().describe()));
-    }
-    // The devices in error recover on their own threads; the fault stays latched until every
-    // one has, and the first that does not gives the reply's reason.
+    // Every device in error recovers (on its own thread); the fault stays latched until
+    // every one has, and the first that does not gives the reply's reason.
     struct Pending {
-        std::size_t left = 0;
+        std::size_t left = 1;  // released below, once every recovery is under way
         std::optional<drivers::Error> failed;
         std::string where;
     };
@@ -319,28 +314,18 @@ void Instrument::clear_fault(std::function<void(proto::Result<json::object>)> re
         }
         reply(state_now());
     };
-    auto record = [pending](std::string where, const drivers::Status& st) {
-        if (!st && !pending->failed) {
-            pending->failed = st.error();
-            pending->where = std::move(where);
-        }
-    };
-    std::vector<Axis> axes;
-    for (Axis a : dev_->stage->axes())
-        if (dev_->stage->snapshot(a).state == drivers::DeviceState::error) axes.push_back(a);
-    const bool digitizer = dev_->digitizer->status().state == drivers::DeviceState::error;
-    pending->left = axes.size() + (digitizer ? 1 : 0) + 1;  // + 1: released below
     clearing_fault_ = true;
-    for (Axis a : axes)
-        dev_->stage->recover(a, [record, finish, a](drivers::Status st) {
-            record(fmt::format("stage axis {}", drivers::to_string(a)), st);
+    for (auto& [where, device] : dev_->all()) {
+        if (device->state() != drivers::DeviceState::error) continue;
+        ++pending->left;
+        device->recover([pending, finish, where = where](const drivers::Status& st) {
+            if (!st && !pending->failed) {
+                pending->failed = st.error();
+                pending->where = where;
+            }
             finish();
         });
-    if (digitizer)
-        dev_->digitizer->open([record, finish](drivers::Status st) {
-            record("digitizer", st);
-            finish();
-        });
+    }
     finish();
 }
 

@@ -301,7 +301,7 @@ TEST(Daemon, FaultClearWaitsForTheDevicesAndKeepsTheFaultWhileItsCausePersists) 
     EXPECT_EQ(error_code(refused), -32000) << json::serialize(refused);
     const std::string why(refused.at("error").as_object().at("message").as_string());
     EXPECT_NE(why.find("persists"), std::string::npos) << why;
-    EXPECT_NE(why.find("stage axis z"), std::string::npos) << why;
+    EXPECT_NE(why.find("stage: axis z"), std::string::npos) << why;  // the device, then its axis
     EXPECT_EQ(result(c.call("status.get")).at("state").as_string(), "fault");
     EXPECT_EQ(error_code(c.call("laser.arm")), -32003);
     // Mended: the same request clears it, and the axis has to be homed again.

@@ -20,7 +20,7 @@ RpcError invalid(std::string message) {
 
 std::unique_ptr<AxisController> SimBackend::make_axis(Axis axis, const SimAxisSettings& mechanism,
                                                       SimAxisControllerSettings link) {
-    auto mech = std::make_shared<SimStageMechanism>(mechanism);
+    auto mech = std::make_shared<SimStageMechanism>(mechanism, clock_);
     link.name = std::string(to_string(axis));
     mechanisms_.emplace_back(axis, mech);
     return std::make_unique<SimAxisController>(std::move(mech), std::move(link));
@@ -28,8 +28,7 @@ std::unique_ptr<AxisController> SimBackend::make_axis(Axis axis, const SimAxisSe
 
 std::unique_ptr<LaserTrigger> SimBackend::make_trigger(SimTriggerSettings settings,
                                                        const Post& post) {
-    settings.time_scale = s_.time_scale;
-    auto t = std::make_unique<SimTrigger>(std::move(settings), post);
+    auto t = std::make_unique<SimTrigger>(std::move(settings), post, clock_);
     trigger_ = t.get();
     return t;
 }
@@ -37,7 +36,6 @@ std::unique_ptr<LaserTrigger> SimBackend::make_trigger(SimTriggerSettings settin
 std::unique_ptr<Digitizer> SimBackend::make_digitizer(SimDigitizerSettings settings,
                                                       const Post& post) {
     settings.truth = s_.truth;
-    settings.time_scale = s_.time_scale;
     // The carriage's physical position, as the fiber sees it.
     std::shared_ptr<SimStageMechanism> z, x, y;
     for (auto& [axis, m] : mechanisms_) {
@@ -52,7 +50,7 @@ std::unique_ptr<Digitizer> SimBackend::make_digitizer(SimDigitizerSettings setti
         };
     }
     if (trigger_ != nullptr) settings.pulse_counter = trigger_->pulse_counter();
-    auto d = std::make_unique<SimDigitizer>(std::move(settings), post);
+    auto d = std::make_unique<SimDigitizer>(std::move(settings), post, clock_);
     digitizer_ = d.get();
     return d;
 }

@@ -9,6 +9,7 @@
 // Threading: built on the daemon's thread before the loop runs; control() on the loop.
 #include <boost/json/object.hpp>
 #include <lidar/drivers/registry.hpp>
+#include <lidar/drivers/sim/clock.hpp>
 #include <lidar/drivers/sim/digitizer.hpp>
 #include <lidar/drivers/sim/stage.hpp>
 #include <lidar/drivers/sim/trigger.hpp>
@@ -26,7 +27,9 @@ struct SimBackendSettings {
 
 class SimBackend final : public Backend {
   public:
-    explicit SimBackend(SimBackendSettings settings) : s_(std::move(settings)) {}
+    // Throws std::invalid_argument for a time_scale outside [1e-3, 1e4].
+    explicit SimBackend(SimBackendSettings settings)
+        : s_(std::move(settings)), clock_(std::make_shared<const SimClock>(s_.time_scale)) {}
 
     [[nodiscard]] double time_scale() const noexcept override { return s_.time_scale; }
     void register_methods(proto::MethodRegistry& registry, HostFaults host) override;
@@ -49,6 +52,7 @@ class SimBackend final : public Backend {
                                                   const boost::json::object& params);
 
     SimBackendSettings s_;
+    std::shared_ptr<const SimClock> clock_;  // the instrument's one clock
     HostFaults host_;
     std::vector<std::pair<Axis, std::shared_ptr<SimStageMechanism>>> mechanisms_;
     SimTrigger* trigger_ = nullptr;      // owned by the daemon's devices, which this outlives

@@ -1,5 +1,5 @@
-# The simulation back-end (lidar_drivers_sim; paths relative to drivers/). The trigger runs
-# the pulse engine of lidar_drivers (src/trigger/pulse_engine.cpp).
+# The simulation back-end (lidar_drivers_sim; paths relative to drivers/). The trigger is a
+# PulseTrigger of lidar_drivers (src/trigger/pulse_trigger.cpp) over simulated lines.
 list(APPEND LIDAR_DRIVERS_SIM_SOURCES
   src/sim/stage.cpp
   src/sim/trigger.cpp

@@ -7,13 +7,11 @@
 #include <stdexcept>
 #include <utility>
 
-#include "trigger/pulse_engine.hpp"
-
 namespace lidar::drivers {
 namespace detail {
 
 // The simulated lines' state, shared by SimTrigger, its lines and the callables it hands
-// out. The inputs and faults are written under the engine's mutex (change_inputs())
+// out. The inputs and faults are written under the trigger's mutex (change_inputs())
 // and read by the lines under it too; atomics make the counters readable from anywhere.
 struct SimTriggerHardware {
     std::atomic<bool> inhibit{false};
@@ -35,13 +33,13 @@ struct SimTriggerHardware {
 
 namespace {
 
-class SimTriggerLines final : public detail::TriggerLines {
+class SimTriggerLines final : public TriggerLines {
   public:
     SimTriggerLines(std::string name, std::shared_ptr<detail::SimTriggerHardware> hardware,
-                    double time_scale, double max_rate_hz)
+                    std::shared_ptr<const sim::SimClock> clock, double max_rate_hz)
         : name_(std::move(name)),
           hw_(std::move(hardware)),
-          time_scale_(time_scale),
+          clock_(std::move(clock)),
           shortest_allowed_s_(0.99 / max_rate_hz) {}
 
     Status set_output(bool active) override {
@@ -56,10 +54,9 @@ class SimTriggerLines final : public detail::TriggerLines {
             if (hw_->inhibit.load() || hw_->has(sim::SimTriggerFault::stuck_inhibit_asserted)) {
                 ++hw_->pulses_while_inhibited;
             }
-            const auto now = std::chrono::steady_clock::now();
+            const sim::SimClock::time_point now = clock_->now();  // device time
             if (any_pulse_) {
-                const double interval_s =
-                    std::chrono::duration<double>(now - last_pulse_).count() * time_scale_;
+                const double interval_s = std::chrono::duration<double>(now - last_pulse_).count();
                 const double shortest = hw_->shortest_interval_s.load();
                 if (shortest == 0.0 || interval_s < shortest) hw_->shortest_interval_s = interval_s;
                 if (interval_s < shortest_allowed_s_) ++hw_->pulses_above_max_rate;
@@ -88,10 +85,10 @@ class SimTriggerLines final : public detail::TriggerLines {
   private:
     std::string name_;
     std::shared_ptr<detail::SimTriggerHardware> hw_;
-    double time_scale_;
+    std::shared_ptr<const sim::SimClock> clock_;
     double shortest_allowed_s_;
-    // Called with the engine's mutex held, one call at a time: no atomics needed here.
-    std::chrono::steady_clock::time_point last_pulse_{};
+    // Called with the trigger's mutex held, one call at a time: no atomics needed here.
+    sim::SimClock::time_point last_pulse_{};
     bool any_pulse_ = false;
 };
 
@@ -111,67 +108,58 @@ void SimTriggerSettings::validate() const {
         throw std::invalid_argument(name + ": time_scale = " + number(time_scale) +
                                     " must be within [0.001, 10000]");
     }
-    detail::validate_pulse_timing(name, pulse_width_s, max_rate_hz);
+    validate_pulse_timing(name, pulse_width_s, max_rate_hz);
 }
 
-SimTrigger::SimTrigger(SimTriggerSettings settings, Post post)
-    : settings_(std::move(settings)),
-      epoch_(std::chrono::steady_clock::now()),
-      hardware_(std::make_shared<detail::SimTriggerHardware>()) {
-    settings_.validate();
-    detail::PulseEngineConfig config;
-    config.name = settings_.name;
-    config.pulse_width_s = settings_.pulse_width_s;
-    config.max_rate_hz = settings_.max_rate_hz;
-    config.time_scale = settings_.time_scale;
-    engine_ = std::make_unique<detail::PulseEngine>(std::move(config), std::move(post));
-}
+// What the private constructor builds the PulseTrigger and the SimTrigger from: the
+// settings, validated before anything else, the clock, and the simulated hardware that
+// the lines and the SimTrigger share.
+struct SimTrigger::Parts {
+    SimTriggerSettings settings;
+    std::shared_ptr<const SimClock> clock;
+    std::shared_ptr<detail::SimTriggerHardware> hardware;
 
-SimTrigger::~SimTrigger() = default;  // the engine closes: output inactive
-
-Status SimTrigger::open() {
-    if (status().state != DeviceState::unconfigured) {
-        return make_error(errc::busy, settings_.name + ": already open");
+    Parts(SimTriggerSettings s, std::shared_ptr<const SimClock> c)
+        : settings(std::move(s)),
+          clock(std::move(c)),
+          hardware(std::make_shared<detail::SimTriggerHardware>()) {
+        if (clock) settings.time_scale = clock->time_scale();
+        settings.validate();
+        if (!clock) clock = std::make_shared<const SimClock>(settings.time_scale);
     }
-    return engine_->open(std::make_unique<SimTriggerLines>(
-        settings_.name, hardware_, settings_.time_scale, settings_.max_rate_hz));
-}
 
-void SimTrigger::close() noexcept {
-    engine_->close();
-}
-Status SimTrigger::arm() {
-    return engine_->arm();
-}
-void SimTrigger::disarm() noexcept {
-    engine_->disarm();
-}
-Status SimTrigger::start(double rate_hz) {
-    return engine_->start(rate_hz);
-}
-void SimTrigger::stop() noexcept {
-    engine_->stop();
-}
-Status SimTrigger::fire_once() {
-    return engine_->fire_once();
-}
-Status SimTrigger::recover() {
-    return engine_->recover();
-}
-TriggerStatus SimTrigger::status() const {
-    return engine_->status();
-}
+    [[nodiscard]] PulseTriggerConfig config() const {
+        PulseTriggerConfig config;
+        config.name = settings.name;
+        config.pulse_width_s = settings.pulse_width_s;
+        config.max_rate_hz = settings.max_rate_hz;
+        config.time_scale = clock->time_scale();
+        return config;
+    }
 
-void SimTrigger::set_listener(std::function<void(const TriggerEvent&)> listener) {
-    engine_->set_listener(std::move(listener));
-}
+    [[nodiscard]] std::unique_ptr<TriggerLines> lines() const {
+        return std::make_unique<SimTriggerLines>(settings.name, hardware, clock,
+                                                 settings.max_rate_hz);
+    }
+};
 
-int SimTrigger::inhibit_event_fd() const noexcept {
-    return engine_->inhibit_notify_fd();
+SimTrigger::SimTrigger(SimTriggerSettings settings, Post post,
+                       std::shared_ptr<const SimClock> clock)
+    : SimTrigger(Parts(std::move(settings), std::move(clock)), std::move(post)) {}
+
+SimTrigger::SimTrigger(Parts parts, Post post)
+    : PulseTrigger(parts.config(), parts.lines(), std::move(post)),
+      settings_(std::move(parts.settings)),
+      clock_(std::move(parts.clock)),
+      hardware_(std::move(parts.hardware)) {}
+
+// Closed here already, not only by ~PulseTrigger(): no pulse thread outlives this part.
+SimTrigger::~SimTrigger() {
+    close();
 }
 
 void SimTrigger::set_inhibit(bool asserted) {
-    engine_->change_inputs([&] { hardware_->inhibit = asserted; });
+    change_inputs([&] { hardware_->inhibit = asserted; });
 }
 
 bool SimTrigger::inhibit_input() const noexcept {
@@ -179,11 +167,11 @@ bool SimTrigger::inhibit_input() const noexcept {
 }
 
 void SimTrigger::inject_fault(SimTriggerFault faults) {
-    engine_->change_inputs([&] { hardware_->faults |= static_cast<unsigned>(faults); });
+    change_inputs([&] { hardware_->faults |= static_cast<unsigned>(faults); });
 }
 
 void SimTrigger::clear_fault() {
-    engine_->change_inputs([&] { hardware_->faults = 0U; });
+    change_inputs([&] { hardware_->faults = 0U; });
 }
 
 std::uint64_t SimTrigger::pulses_emitted() const noexcept {
@@ -211,15 +199,11 @@ std::function<std::uint64_t()> SimTrigger::pulse_counter() const {
 }
 
 double SimTrigger::simulated_time_s() const noexcept {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_).count() *
-           settings_.time_scale;
+    return clock_->seconds();
 }
 
 std::function<double()> SimTrigger::simulated_clock() const {
-    return [epoch = epoch_, scale = settings_.time_scale] {
-        return std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch).count() *
-               scale;
-    };
+    return [clock = clock_] { return clock->seconds(); };
 }
 
 }  // namespace sim
