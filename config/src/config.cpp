@@ -22,6 +22,7 @@
 #include <lidar/config/config.hpp>
 #include <lidar/config/text_file.hpp>
 #include <limits>
+#include <span>
 #include <sstream>
 #include <unordered_map>
 #include <utility>
@@ -276,6 +277,12 @@ class Section {
     // One of `names`; required when `def` is empty.
     template <class E>
     E choice(std::string_view key, std::optional<E> def, Names<E> names) {
+        return choice(key, def,
+                      std::span<const std::pair<std::string_view, E>>(names.begin(), names.size()));
+    }
+    template <class E>
+    E choice(std::string_view key, std::optional<E> def,
+             std::span<const std::pair<std::string_view, E>> names) {
         std::vector<std::string> allowed;
         for (const auto& [name, value] : names) allowed.emplace_back(name);
         std::optional<E> v = def;
@@ -860,11 +867,10 @@ CalibrationConfig read_calibration(Section& top, const model::SignalScene& scene
     p.q_step_m = 1e-3 * s.number("q_step_mm", 1e3 * p.q_step_m,
                                  closed(span_mm / 200.0, span_mm, "mm (2 to 200 candidates)"));
     p.max_positions = s.integer_as<std::size_t>("max_positions", p.max_positions, 2, 10);
-    c.target = s.choice<model::TargetMode>("target", c.target,
-                                           {{"infinity", model::TargetMode::infinity},
-                                            {"max-capture", model::TargetMode::max_capture},
-                                            {"dynamic-range", model::TargetMode::dynamic_range},
-                                            {"given-q", model::TargetMode::given_q}});
+    std::vector<std::pair<std::string_view, model::TargetMode>> targets;
+    for (const model::TargetMode m : model::kTargetModes)
+        targets.emplace_back(model::to_string(m), m);
+    c.target = s.choice<model::TargetMode>("target", c.target, targets);
     c.target_q_um =
         s.number("target_q_um", c.target_q_um, open(-0.5e6 * f, 0.5e6 * f, "um (|q| < f/2)"));
     c.settle_s = s.number("settle_s", c.settle_s, closed(0, 60, "s"));

@@ -24,9 +24,16 @@ std::string_view to_string(TargetMode mode) noexcept {
         case TargetMode::dynamic_range:
             return "dynamic-range";
         case TargetMode::given_q:
-            return "q";
+            return "given-q";
     }
     return "unknown";
+}
+
+std::optional<TargetMode> parse_target_mode(std::string_view name) noexcept {
+    for (const TargetMode mode : kTargetModes) {
+        if (to_string(mode) == name) return mode;
+    }
+    return std::nullopt;
 }
 
 namespace {

@@ -93,6 +93,19 @@ TEST(OperatingPoint, ModesGiveTheirQAndTheStagePosition) {
                  ParameterError);
 }
 
+// One spelling per mode, which the tools, the configuration and the API share
+// (docs/GLOSSARY.md), and parse_target_mode reads exactly that spelling back.
+TEST(TargetMode, NamesRoundTripAndNothingElseParses) {
+    const std::vector<std::string> names{"infinity", "max-capture", "dynamic-range", "given-q"};
+    ASSERT_EQ(kTargetModes.size(), names.size());
+    for (std::size_t i = 0; i < names.size(); ++i) {
+        EXPECT_EQ(to_string(kTargetModes[i]), names[i]);
+        EXPECT_EQ(parse_target_mode(names[i]), kTargetModes[i]);
+    }
+    for (const std::string_view other : {"q", "", "Infinity", "max_capture", "given_q", "tophat"})
+        EXPECT_FALSE(parse_target_mode(other).has_value()) << other;
+}
+
 TEST(OperatingPoint, DynamicRangeModeMeetsTheLimitAtTheLargestQ) {
     const Scene optics = Scene::paper_fig6();
     TargetRequest r{TargetMode::dynamic_range};

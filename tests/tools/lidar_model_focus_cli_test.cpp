@@ -704,7 +704,7 @@ TEST(Calibrate, RecoversTheFocusOfTheReferenceScene) {
                   static_cast<double>(fit.profiles[k].saturated_bins));
     }
 
-    // Targets at the printed s0 (the default window and limit; no --q: no "q" target).
+    // Targets at the printed s0 (the default window and limit; no --q: no given-q target).
     const json::value& targets = out.at("targets");
     EXPECT_EQ(keys_of(targets),
               (std::vector<std::string>{"infinity", "max-capture", "dynamic-range"}));
@@ -816,9 +816,9 @@ TEST(Calibrate, ATargetWithoutASolutionIsReportedNotFatal) {
     const json::value out = parse(r.out);
     const json::value& targets = out.at("targets");
     EXPECT_EQ(keys_of(targets),
-              (std::vector<std::string>{"infinity", "max-capture", "dynamic-range", "q"}));
+              (std::vector<std::string>{"infinity", "max-capture", "dynamic-range", "given-q"}));
     EXPECT_EQ(keys_of(targets.at("dynamic-range")), std::vector<std::string>{"error"});
-    EXPECT_EQ(keys_of(targets.at("q")), std::vector<std::string>{"error"});
+    EXPECT_EQ(keys_of(targets.at("given-q")), std::vector<std::string>{"error"});
     const double s0 = num(out, "s0_um");
     const lm::Scene optics = lm::FocusInstrument::of(lm::SignalScene::reference()).optics;
     try {
@@ -829,7 +829,7 @@ TEST(Calibrate, ATargetWithoutASolutionIsReportedNotFatal) {
     } catch (const lm::ParameterError& e) {
         EXPECT_EQ(str(targets.at("dynamic-range"), "error"), e.what());
     }
-    EXPECT_NE(str(targets.at("q"), "error").find("q_m"), std::string::npos);
+    EXPECT_NE(str(targets.at("given-q"), "error").find("q_m"), std::string::npos);
     EXPECT_EQ(num(targets.at("infinity"), "stage_position_um"), s0);
 
     // The same as text: aligned "key value" lines.
@@ -851,7 +851,7 @@ TEST(Calibrate, ATargetWithoutASolutionIsReportedNotFatal) {
     EXPECT_EQ(values["profiles[1].stage_position_um"], "1734");
     EXPECT_EQ(values["targets.infinity.q_m"], "0");
     EXPECT_EQ(values["targets.dynamic-range.error"], str(targets.at("dynamic-range"), "error"));
-    EXPECT_EQ(values.count("targets.q.error"), 1u);
+    EXPECT_EQ(values.count("targets.given-q.error"), 1u);
     EXPECT_EQ(values.count("targets.max-capture.paper_q_m"), 1u);
 }
 

@@ -14,6 +14,7 @@
 // Threads: reentrant. Errors: ParameterError / FocusInputError for invalid requests.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string_view>
@@ -55,7 +56,19 @@ enum class TargetMode : std::uint8_t {
                     ///< stays below a limit
     given_q,        ///< a q the user gives
 };
+
+/// Every target mode, in the order the documentation and the tools list them.
+inline constexpr std::array<TargetMode, 4> kTargetModes{
+    TargetMode::infinity, TargetMode::max_capture, TargetMode::dynamic_range, TargetMode::given_q};
+
+/// The one spelling of each target mode wherever people type or read it (the lidar-model
+/// targets, the configuration's calibration.target, the API's target parameters and
+/// results, the state file): "infinity", "max-capture", "dynamic-range", "given-q"
+/// (docs/GLOSSARY.md).
 [[nodiscard]] std::string_view to_string(TargetMode mode) noexcept;
+/// The mode spelt `name` by to_string, or nullopt for any other text (no other spelling,
+/// no case folding).
+[[nodiscard]] std::optional<TargetMode> parse_target_mode(std::string_view name) noexcept;
 
 struct TargetRequest {
     TargetMode mode = TargetMode::infinity;
