@@ -154,9 +154,21 @@ json::value number(double x) {
     return json::value(nullptr);
 }
 
+// Keys that earlier versions wrote under another name (docs/GLOSSARY.md): a file of theirs
+// still loads; what is written uses the new name only.
+constexpr std::pair<std::string_view, std::string_view> kRenamedKeys[] = {
+    {"time", "time_iso"},
+    {"position_um", "stage_position_um"},
+};
+
 const json::value& field(const json::object& object, std::string_view key,
                          const std::string& where) {
-    const auto it = object.find(key);
+    auto it = object.find(key);
+    if (it == object.end()) {
+        for (const auto& [now, before] : kRenamedKeys) {
+            if (now == key) it = object.find(before);
+        }
+    }
     if (it == object.end()) {
         throw Corrupt(where + ": missing field \"" + std::string(key) + "\"");
     }
@@ -231,7 +243,7 @@ json::object encode(const CalibrationRecord& r) {
     positions.reserve(r.positions_um.size());
     for (const double p : r.positions_um) positions.push_back(number(p));
     return json::object{
-        {"time_iso", r.time_iso},
+        {"time", r.time_iso},
         {"s0_um", number(r.s0_um)},
         {"sigma_um", number(r.sigma_um)},
         {"verdict", r.verdict},
@@ -243,14 +255,14 @@ json::object encode(const CalibrationRecord& r) {
         {"positions_um", std::move(positions)},
         {"shots_per_position", r.shots_per_position},
         {"duration_s", number(r.duration_s)},
-        {"stage_position_um", number(r.stage_position_um)},
+        {"position_um", number(r.stage_position_um)},
     };
 }
 
 CalibrationRecord decode_calibration(const json::value& v, const std::string& where) {
     const json::object& o = as_object(v, where);
     CalibrationRecord r;
-    r.time_iso = get_string(o, "time_iso", where);
+    r.time_iso = get_string(o, "time", where);
     r.s0_um = get_double(o, "s0_um", where);
     r.sigma_um = get_double(o, "sigma_um", where);
     r.verdict = get_string(o, "verdict", where);
@@ -273,7 +285,7 @@ CalibrationRecord decode_calibration(const json::value& v, const std::string& wh
     }
     r.shots_per_position = get_uint64(o, "shots_per_position", where);
     r.duration_s = get_double(o, "duration_s", where);
-    r.stage_position_um = get_double(o, "stage_position_um", where);
+    r.stage_position_um = get_double(o, "position_um", where);
     return r;
 }
 
@@ -282,7 +294,7 @@ json::object encode(const StageReference& s) {
         {"axis", s.axis},
         {"position_um", number(s.position_um)},
         {"homed", s.homed},
-        {"time_iso", s.time_iso},
+        {"time", s.time_iso},
     };
 }
 
@@ -292,7 +304,7 @@ StageReference decode_stage(const json::value& v, const std::string& where) {
     s.axis = get_string(o, "axis", where);
     s.position_um = get_double(o, "position_um", where);
     s.homed = get_bool(o, "homed", where);
-    s.time_iso = get_string(o, "time_iso", where);
+    s.time_iso = get_string(o, "time", where);
     return s;
 }
 

@@ -137,6 +137,53 @@ TEST(StateStore, RoundTrip) {
     EXPECT_FALSE(loaded.stage[1].homed);
 }
 
+// State files as the version before the one vocabulary wrote them ("time_iso",
+// "stage_position_um"; docs/GLOSSARY.md) load as they were, and the next write uses the
+// names of the API ("time", "position_um") and only those.
+TEST(StateStore, FilesOfThePreviousVersionLoadAndAreRewrittenWithTheNewNames) {
+    ScratchDir scratch;
+    spit(scratch.path() / "calibrations.json",
+         "{\"format\":1,\"calibrations\":[\n"
+         "{\"time_iso\":\"2026-03-15T12:00:42.000Z\",\"s0_um\":1234.5,\"sigma_um\":3.25,"
+         "\"verdict\":\"ok\",\"ok\":true,\"chi2_per_dof\":1.02,\"target\":\"max-capture\","
+         "\"target_q_um\":50.0,\"target_position_um\":1284.5,\"positions_um\":[1000.0,1100.0],"
+         "\"shots_per_position\":50,\"duration_s\":42.0,\"stage_position_um\":1284.25}\n]}\n");
+    spit(scratch.path() / "stage.json",
+         "{\"format\":1,\"axes\":[\n{\"axis\":\"z\",\"position_um\":1284.25,\"homed\":true,"
+         "\"time_iso\":\"2026-03-15T12:00:43.000Z\"}\n]}\n");
+
+    StateStore store(scratch.path());
+    const auto loaded = store.load();
+    EXPECT_TRUE(loaded.problems.empty());
+    EXPECT_TRUE(corrupt_copies(scratch.path(), "calibrations.json").empty());
+    ASSERT_EQ(loaded.history.size(), 1u);
+    EXPECT_EQ(loaded.history[0].time_iso, "2026-03-15T12:00:42.000Z");
+    EXPECT_EQ(loaded.history[0].s0_um, 1234.5);
+    EXPECT_EQ(loaded.history[0].stage_position_um, 1284.25);
+    ASSERT_EQ(loaded.stage.size(), 1u);
+    EXPECT_EQ(loaded.stage[0].time_iso, "2026-03-15T12:00:43.000Z");
+    EXPECT_EQ(loaded.stage[0].position_um, 1284.25);
+
+    store.append_calibration(record(1));
+    store.save_stage(loaded.stage);
+    const std::string history = slurp(scratch.path() / "calibrations.json");
+    const std::string stage = slurp(scratch.path() / "stage.json");
+    for (const std::string& text : {history, stage}) {
+        EXPECT_THAT(text, HasSubstr("\"time\":"));
+        EXPECT_THAT(text, ::testing::Not(HasSubstr("time_iso")));
+        EXPECT_THAT(text, ::testing::Not(HasSubstr("stage_position_um")));
+    }
+    EXPECT_THAT(history, HasSubstr("\"position_um\":"));
+    const auto again = StateStore(scratch.path()).load();
+    EXPECT_TRUE(again.problems.empty());
+    ASSERT_EQ(again.history.size(), 2u);
+    EXPECT_EQ(again.history[0].time_iso, "2026-03-15T12:00:42.000Z");
+    EXPECT_EQ(again.history[0].stage_position_um, 1284.25);
+    expect_same(again.history[1], record(1));
+    ASSERT_EQ(again.stage.size(), 1u);
+    EXPECT_EQ(again.stage[0].time_iso, "2026-03-15T12:00:43.000Z");
+}
+
 TEST(StateStore, AppendWithoutLoadKeepsTheExistingHistory) {
     ScratchDir scratch;
     StateStore(scratch.path()).append_calibration(record(1));
@@ -185,7 +232,7 @@ TEST(StateStore, HistoryKeepsTheNewest1000) {
 
 TEST(StateStore, CorruptFileIsKeptAsideAndNeverOverwritten) {
     ScratchDir scratch;
-    const std::string garbage = "{\"format\":1,\"calibrations\":[{\"time_iso\":";
+    const std::string garbage = "{\"format\":1,\"calibrations\":[{\"time\":";
     spit(scratch.path() / "calibrations.json", garbage);
     spit(scratch.path() / "stage.json", "{\"format\":1,\"axes\":[]}\n");
 
@@ -229,7 +276,7 @@ TEST(StateStore, WrongOrMissingFieldsAreCorrupt) {
     ScratchDir scratch;
     spit(scratch.path() / "stage.json",
          "{\"format\":1,\"axes\":[{\"axis\":\"z\",\"position_um\":\"12\",\"homed\":true,"
-         "\"time_iso\":\"t\"}]}");
+         "\"time\":\"t\"}]}");
     spit(scratch.path() / "calibrations.json", "{\"format\":1}");
     const auto loaded = StateStore(scratch.path()).load();
     ASSERT_EQ(loaded.problems.size(), 2u);
