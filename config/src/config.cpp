@@ -857,15 +857,23 @@ CalibrationConfig read_calibration(Section& top, const model::SignalScene& scene
     }
     p.s0_guess_um = s.number("s0_guess_um", p.s0_guess_um, closed(-1e6, 1e6, "um"));
     p.sign = s.sign("sign", p.sign);
-    const Range q_mm = open(-0.5e3 * f, 0.5e3 * f, "mm (|q| < f/2)");
-    p.q_min_m = 1e-3 * s.number("q_min_mm", 1e3 * p.q_min_m, q_mm);
-    p.q_max_m = 1e-3 * s.number("q_max_mm", 1e3 * p.q_max_m, q_mm);
+    // The q range was given in mm before q had one unit everywhere: name the new key.
+    for (const auto& [old_key, new_key] :
+         {std::pair{"q_min_mm", "q_min_um"}, std::pair{"q_max_mm", "q_max_um"},
+          std::pair{"q_step_mm", "q_step_um"}}) {
+        if (s.has(old_key))
+            s.fail_key(old_key, fmt::format("renamed to {} (in um: 1 mm = 1000 um)", new_key));
+    }
+    // q in um, as everywhere people type it (target_q_um, the API's q_um); the plan's in m.
+    const Range q_um = open(-0.5e6 * f, 0.5e6 * f, "um (|q| < f/2)");
+    p.q_min_m = 1e-6 * s.number("q_min_um", 1e6 * p.q_min_m, q_um);
+    p.q_max_m = 1e-6 * s.number("q_max_um", 1e6 * p.q_max_m, q_um);
     if (!(p.q_max_m > p.q_min_m))
-        s.fail_key("q_max_mm",
-                   fmt::format("must be greater than q_min_mm = {}", num(1e3 * p.q_min_m)));
-    const double span_mm = 1e3 * (p.q_max_m - p.q_min_m);
-    p.q_step_m = 1e-3 * s.number("q_step_mm", 1e3 * p.q_step_m,
-                                 closed(span_mm / 200.0, span_mm, "mm (2 to 200 candidates)"));
+        s.fail_key("q_max_um",
+                   fmt::format("must be greater than q_min_um = {}", num(1e6 * p.q_min_m)));
+    const double span_um = 1e6 * (p.q_max_m - p.q_min_m);
+    p.q_step_m = 1e-6 * s.number("q_step_um", 1e6 * p.q_step_m,
+                                 closed(span_um / 200.0, span_um, "um (2 to 200 candidates)"));
     p.max_positions = s.integer_as<std::size_t>("max_positions", p.max_positions, 2, 10);
     std::vector<std::pair<std::string_view, model::TargetMode>> targets;
     for (const model::TargetMode m : model::kTargetModes)

@@ -293,6 +293,47 @@ TEST(Errors, ADefaultOutsideARangeThatFollowsOtherKeysNamesTheKey) {
     EXPECT_EQ(c.calibration.window_max_m, 8000.0);
 }
 
+// q has one unit wherever people type it (docs/GLOSSARY.md): the plan's candidate range is
+// in um like target_q_um; the keys in mm of earlier versions are refused naming the new key.
+TEST(Calibration, TheQRangeIsInMicrometres) {
+    const Config d = cfg::default_config();
+    EXPECT_EQ(d.calibration.plan.q_min_m, -2e-3);
+    EXPECT_EQ(d.calibration.plan.q_max_m, 4e-3);
+    EXPECT_EQ(d.calibration.plan.q_step_m, 0.25e-3);
+    EXPECT_TRUE(contains(d.effective_toml, "q_min_um = -2000")) << d.effective_toml;
+
+    const Config c =
+        cfg::parse(replace(default_text(), "q_min_um = -2000.0", "q_min_um = -1500"), "t.toml");
+    EXPECT_EQ(c.calibration.plan.q_min_m, -1.5e-3);
+
+    const auto range = error_of(replace(default_text(), "q_max_um = 4000.0", "q_max_um = -2500.0"));
+    EXPECT_EQ(range.key(), "calibration.q_max_um");
+    EXPECT_TRUE(contains(range.message(), "greater than q_min_um = -2000")) << range.what();
+
+    const auto old = error_of(replace(default_text(), "q_min_um = -2000.0", "q_min_mm = -2.0"));
+    EXPECT_EQ(old.key(), "calibration.q_min_mm");
+    EXPECT_TRUE(contains(old.message(), "renamed to q_min_um (in um")) << old.what();
+}
+
+// The target names are the model's (model::to_string(TargetMode)), the API's and lidarctl's.
+TEST(Calibration, TargetNamesAreTheModels) {
+    for (const auto mode : lidar::model::kTargetModes) {
+        const std::string name(lidar::model::to_string(mode));
+        const Config c = cfg::parse(default_text(), "t.toml", {"calibration.target=" + name});
+        EXPECT_EQ(c.calibration.target, mode) << name;
+        // toml++ writes strings in either kind of quotes.
+        EXPECT_TRUE(contains(c.effective_toml, "target = \"" + name + "\"") ||
+                    contains(c.effective_toml, "target = '" + name + "'"))
+            << name;
+    }
+    const auto e = error_of(default_text(), {"calibration.target=q"});
+    EXPECT_EQ(e.key(), "calibration.target");
+    EXPECT_TRUE(contains(e.message(),
+                         "allowed values: \"infinity\", \"max-capture\", \"dynamic-range\", "
+                         "\"given-q\""))
+        << e.what();
+}
+
 TEST(Errors, SyntaxErrorGivesLineAndColumn) {
     const std::string text = replace(default_text(), "[fiber]", "[fiber");
     const auto e = error_of(text);
