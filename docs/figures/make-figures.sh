@@ -12,12 +12,14 @@ trap 'rm -rf "$tmp"' EXIT
 # 400 log-spaced altitudes from 1.5 m to 10 km.
 z=$(awk 'BEGIN { for (i = 0; i < 400; i++) printf "%s%.6g", (i ? "," : ""), 1.5 * exp(log(10000 / 1.5) * i / 399) }')
 
-"$model" efficiency --z "$z" > "$tmp/fig6.csv"                       # q = 2.24 mm
-"$model" efficiency --z "$z" --q 0 > "$tmp/q0.csv"
-"$model" efficiency --z "$z" --method blur > "$tmp/blur.csv"
-for d in 0.5e-3 1e-3 2e-3; do "$model" efficiency --z "$z" --q 0 --df "$d" > "$tmp/df_$d.csv"; done
+"$model" efficiency --z-m "$z" > "$tmp/fig6.csv"                     # q = 2240 um
+"$model" efficiency --z-m "$z" --q-um 0 > "$tmp/q0.csv"
+"$model" efficiency --z-m "$z" --method blur > "$tmp/blur.csv"
+for d in 0.5e-3 1e-3 2e-3; do
+    "$model" efficiency --z-m "$z" --q-um 0 --core-diameter-m "$d" > "$tmp/df_$d.csv"
+done
 # Monte Carlo at the paper's 2e7 rays, at a few altitudes, for the cross-check marks.
-"$model" efficiency --method mc --z 5,10,20,30,50,75,100,150,200,240,300 > "$tmp/mc.csv"
+"$model" efficiency --method mc --z-m 5,10,20,30,50,75,100,150,200,240,300 > "$tmp/mc.csv"
 
 gnuplot <<GP
 set datafile separator ","

@@ -156,26 +156,33 @@ std::vector<JsonObject> json_lines(const std::string& out) {
 // ---------------------------------------------------------------------------------------
 // The keys the tool promises (the issue and --help document them).
 
-const std::vector<std::string> kTable1Keys{"D_m",
-                                           "f_m",
+const std::vector<std::string> kTable1Keys{"mirror_diameter_m",
+                                           "focal_length_m",
                                            "z_o_m",
                                            "z_t_m",
                                            "z_m_m",
-                                           "q_m",
+                                           "q_um",
                                            "z_o_approx_m",
-                                           "printed_f_m",
+                                           "printed_focal_length_m",
                                            "printed_z_o_m",
                                            "printed_z_t_m",
                                            "printed_z_m_m",
                                            "exact_z_m_m",
-                                           "exact_q_max_capture_m",
+                                           "exact_q_max_capture_um",
                                            "exact_z_t_m",
                                            "exact_z_o_m",
                                            "exact_z_dark_m"};
 
-const std::vector<std::string> kDesignArgs{"design", "--D",     "0.4",    "--na", "0.2",
-                                           "--df",   "1e-3",    "--Dt",   "0.05", "--Do",
-                                           "0.05",   "--theta", "0.09e-3"};
+const std::vector<std::string> kDesignArgs{
+    "design", "--mirror-diameter-m",      "0.4",  "--numerical-aperture",
+    "0.2",    "--core-diameter-m",        "1e-3", "--beam-diameter-m",
+    "0.05",   "--obstruction-diameter-m", "0.05", "--beam-divergence-rad",
+    "0.09e-3"};
+
+// q as the tool prints it: in um.
+std::optional<double> in_um(const std::optional<double>& q_m) {
+    return q_m ? std::optional<double>(*q_m * 1e6) : std::nullopt;
+}
 
 std::vector<std::string> with(std::vector<std::string> args, const std::vector<std::string>& more) {
     args.insert(args.end(), more.begin(), more.end());
@@ -214,7 +221,7 @@ TEST(Table1, JsonHasTenRowsWithExactlyTheDocumentedKeys) {
     ASSERT_EQ(rows.size(), 10u);
     for (std::size_t i = 0; i < rows.size(); ++i) {
         EXPECT_EQ(keys_of(rows[i]), kTable1Keys) << "row " << i;
-        EXPECT_EQ(number(rows[i], "D_m"), lm::paper::kTable1[i].D_m);
+        EXPECT_EQ(number(rows[i], "mirror_diameter_m"), lm::paper::kTable1[i].D_m);
     }
 }
 
@@ -237,12 +244,12 @@ TEST(Table1, PaperEquationsReproduceThePrintedTable) {
         const auto& row = rows[i];
         const auto& printed = lm::paper::kTable1[i];
         SCOPED_TRACE("D = " + std::to_string(printed.D_m));
-        EXPECT_EQ(number(row, "printed_f_m"), printed.f_m);
+        EXPECT_EQ(number(row, "printed_focal_length_m"), printed.f_m);
         EXPECT_EQ(number(row, "printed_z_o_m"), printed.z_o_m);
         EXPECT_EQ(number(row, "printed_z_t_m"), printed.z_t_m);
         EXPECT_EQ(number(row, "printed_z_m_m"), printed.z_m_m);
 
-        const double f = number(row, "f_m");
+        const double f = number(row, "focal_length_m");
         EXPECT_NEAR(f, printed.f_m, 0.0006);
         EXPECT_NEAR(number(row, "z_o_m"), printed.z_o_m, printed.D_m == 0.60 ? 0.3 : 0.12);
         EXPECT_NEAR(number(row, "z_t_m") - printed.z_t_m, f, 0.05);
@@ -261,16 +268,16 @@ TEST(Table1, PrintsThePaperDesignAndTheExactModelBitForBit) {
         const double D = lm::paper::kTable1[i].D_m;
         SCOPED_TRACE("D = " + std::to_string(D));
         const auto p = lm::design::paper_design(D, s.A_n, s.d_f_m, s.D_t_m, s.D_o_m, s.theta_rad);
-        EXPECT_EQ(number(row, "f_m"), p.f_m);
+        EXPECT_EQ(number(row, "focal_length_m"), p.f_m);
         EXPECT_EQ(optional_number(row, "z_o_m"), p.z_o_m);
         EXPECT_EQ(optional_number(row, "z_t_m"), p.z_t_m);
         EXPECT_EQ(optional_number(row, "z_m_m"), p.z_m_m);
-        EXPECT_EQ(optional_number(row, "q_m"), p.q_m);
+        EXPECT_EQ(optional_number(row, "q_um"), in_um(p.q_m));
         EXPECT_EQ(number(row, "z_o_approx_m"), p.z_o_approx_m);
 
         const auto e = exact_counterparts(D, p.f_m, s.D_o_m, s.d_f_m, s.A_n, s.D_t_m, s.theta_rad);
         EXPECT_EQ(optional_number(row, "exact_z_m_m"), e.z_m);
-        EXPECT_EQ(optional_number(row, "exact_q_max_capture_m"), e.q);
+        EXPECT_EQ(optional_number(row, "exact_q_max_capture_um"), in_um(e.q));
         EXPECT_EQ(optional_number(row, "exact_z_t_m"), e.z_t);
         EXPECT_EQ(optional_number(row, "exact_z_o_m"), e.z_o);
         EXPECT_EQ(optional_number(row, "exact_z_dark_m"), e.z_dark);
@@ -293,7 +300,7 @@ TEST(Table1, TextIsAnAlignedTableWithAHeader) {
     ASSERT_EQ(r.status, 0) << r.err;
     const auto lines = lines_of(r.out);
     ASSERT_EQ(lines.size(), 11u);
-    EXPECT_EQ(lines[0].rfind("D_m", 0), 0u) << lines[0];
+    EXPECT_EQ(lines[0].rfind("mirror_diameter_m", 0), 0u) << lines[0];
     for (const auto& line : lines) EXPECT_EQ(line.size(), lines[0].size()) << line;
 }
 
@@ -306,36 +313,48 @@ TEST(Design, JsonIsThePaperDesignBesideTheExactModel) {
     const auto rows = json_lines(r.out);
     ASSERT_EQ(rows.size(), 1u);
     const auto& row = rows[0];
-    const std::vector<std::string> keys{"D_m",           "A_n",
-                                        "d_f_m",         "D_t_m",
-                                        "D_o_m",         "theta_rad",
-                                        "f_m",           "z_o_m",
-                                        "z_t_m",         "z_m_m",
-                                        "q_m",           "z_o_approx_m",
-                                        "exact_z_m_m",   "exact_q_max_capture_m",
-                                        "exact_z_t_m",   "exact_z_o_m",
+    // The inputs are named as the options that set them (and the configuration's keys).
+    const std::vector<std::string> keys{"mirror_diameter_m",
+                                        "numerical_aperture",
+                                        "core_diameter_m",
+                                        "beam_diameter_m",
+                                        "obstruction_diameter_m",
+                                        "beam_divergence_rad",
+                                        "focal_length_m",
+                                        "z_o_m",
+                                        "z_t_m",
+                                        "z_m_m",
+                                        "q_um",
+                                        "z_o_approx_m",
+                                        "exact_z_m_m",
+                                        "exact_q_max_capture_um",
+                                        "exact_z_t_m",
+                                        "exact_z_o_m",
                                         "exact_z_dark_m"};
     EXPECT_EQ(keys_of(row), keys);
     const auto p = lm::design::paper_design(0.4, 0.2, 1e-3, 0.05, 0.05, 0.09e-3);
-    EXPECT_EQ(number(row, "f_m"), p.f_m);
+    EXPECT_EQ(number(row, "focal_length_m"), p.f_m);
     EXPECT_EQ(optional_number(row, "z_t_m"), p.z_t_m);
-    EXPECT_EQ(optional_number(row, "q_m"), p.q_m);
+    EXPECT_EQ(optional_number(row, "q_um"), in_um(p.q_m));
     const auto e = exact_counterparts(0.4, p.f_m, 0.05, 1e-3, 0.2, 0.05, 0.09e-3);
     EXPECT_EQ(optional_number(row, "exact_z_t_m"), e.z_t);
-    EXPECT_EQ(optional_number(row, "exact_q_max_capture_m"), e.q);
+    EXPECT_EQ(optional_number(row, "exact_q_max_capture_um"), in_um(e.q));
     // The D = 0.40 m row of Table 1, as the table1 command prints it.
     const ToolRun t = run_tool({"table1", "--format", "json"});
     const auto table = json_lines(t.out);
     ASSERT_EQ(table.size(), 10u);
-    for (const std::string k : {"f_m", "z_o_m", "z_t_m", "z_m_m", "exact_z_t_m", "exact_z_o_m"}) {
+    for (const std::string k :
+         {"focal_length_m", "z_o_m", "z_t_m", "z_m_m", "exact_z_t_m", "exact_z_o_m"}) {
         EXPECT_EQ(number(row, k), number(table[3], k)) << k;
     }
 }
 
 TEST(Design, WithoutObstructionThereIsNoObstructionAltitude) {
-    const std::vector<std::string> args{"design", "--D",     "0.4",    "--na", "0.2",
-                                        "--df",   "1e-3",    "--Dt",   "0.05", "--Do",
-                                        "0",      "--theta", "0.09e-3"};
+    const std::vector<std::string> args{
+        "design", "--mirror-diameter-m",      "0.4",  "--numerical-aperture",
+        "0.2",    "--core-diameter-m",        "1e-3", "--beam-diameter-m",
+        "0.05",   "--obstruction-diameter-m", "0",    "--beam-divergence-rad",
+        "0.09e-3"};
     const ToolRun json = run_tool(with(args, {"--format", "json"}));
     ASSERT_EQ(json.status, 0) << json.err;
     const auto rows = json_lines(json.out);
@@ -360,12 +379,12 @@ TEST(Design, WithoutObstructionThereIsNoObstructionAltitude) {
 
 TEST(Efficiency, TheDefaultGridIsFig6On4096AltitudesIncludingStop) {
     for (const auto& args : {std::vector<std::string>{"efficiency"},
-                             std::vector<std::string>{"efficiency", "--z", "3.75:15360:3.75"}}) {
+                             std::vector<std::string>{"efficiency", "--z-m", "3.75:15360:3.75"}}) {
         const ToolRun r = run_tool(args);
         ASSERT_EQ(r.status, 0) << r.err;
         const auto lines = lines_of(r.out);
         ASSERT_EQ(lines.size(), 4097u);
-        EXPECT_EQ(lines[0], "z,eta,signal");
+        EXPECT_EQ(lines[0], "z_m,eta,signal");
         EXPECT_EQ(split(lines[1], ',')[0], "3.75");
         EXPECT_EQ(split(lines[4096], ',')[0], "15360");
         // Each altitude is START + i*STEP, not an accumulated sum.
@@ -375,7 +394,7 @@ TEST(Efficiency, TheDefaultGridIsFig6On4096AltitudesIncludingStop) {
 
 TEST(Efficiency, RangesIncludeStopOnlyWhenOnTheGrid) {
     const auto count = [](const std::string& range) {
-        const ToolRun r = run_tool({"efficiency", "--method", "blur", "--z", range});
+        const ToolRun r = run_tool({"efficiency", "--method", "blur", "--z-m", range});
         EXPECT_EQ(r.status, 0) << range << ": " << r.err;
         return lines_of(r.out).size() - 1;
     };
@@ -389,15 +408,16 @@ TEST(Efficiency, RangesIncludeStopOnlyWhenOnTheGrid) {
 
 TEST(Efficiency, CsvHeadersAreExact) {
     const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
-        {{}, "z,eta,signal"},
-        {{"--details"}, "z,eta,signal,error,path,cone,evaluations"},
-        {{"--method", "blur"}, "z,eta,signal"},
-        {{"--method", "mc", "--beam-points", "5", "--mirror-points", "200"}, "z,eta,signal,stderr"},
+        {{}, "z_m,eta,signal"},
+        {{"--details"}, "z_m,eta,signal,error,path,cone,evaluations"},
+        {{"--method", "blur"}, "z_m,eta,signal"},
+        {{"--method", "mc", "--beam-points", "5", "--mirror-points", "200"},
+         "z_m,eta,signal,stderr"},
         {{"--method", "mc", "--beam-points", "5", "--mirror-points", "200", "--details"},
-         "z,eta,signal,stderr,rays"},
+         "z_m,eta,signal,stderr,rays"},
     };
     for (const auto& [extra, header] : cases) {
-        const ToolRun r = run_tool(with({"efficiency", "--z", "50,300"}, extra));
+        const ToolRun r = run_tool(with({"efficiency", "--z-m", "50,300"}, extra));
         ASSERT_EQ(r.status, 0) << header << ": " << r.err;
         const auto lines = lines_of(r.out);
         ASSERT_EQ(lines.size(), 3u) << r.out;
@@ -410,15 +430,15 @@ TEST(Efficiency, CsvHeadersAreExact) {
 
 TEST(Efficiency, JsonKeysAreExact) {
     const std::vector<std::pair<std::vector<std::string>, std::vector<std::string>>> cases{
-        {{}, {"z", "eta", "signal"}},
-        {{"--details"}, {"z", "eta", "signal", "error", "path", "cone", "evaluations"}},
-        {{"--method", "blur"}, {"z", "eta", "signal"}},
+        {{}, {"z_m", "eta", "signal"}},
+        {{"--details"}, {"z_m", "eta", "signal", "error", "path", "cone", "evaluations"}},
+        {{"--method", "blur"}, {"z_m", "eta", "signal"}},
         {{"--method", "mc", "--beam-points", "5", "--mirror-points", "200"},
-         {"z", "eta", "signal", "stderr"}},
+         {"z_m", "eta", "signal", "stderr"}},
     };
     for (const auto& [extra, keys] : cases) {
         const ToolRun r =
-            run_tool(with({"efficiency", "--z", "50,300", "--format", "json"}, extra));
+            run_tool(with({"efficiency", "--z-m", "50,300", "--format", "json"}, extra));
         ASSERT_EQ(r.status, 0) << r.err;
         const auto rows = json_lines(r.out);
         ASSERT_EQ(rows.size(), 2u);
@@ -429,14 +449,14 @@ TEST(Efficiency, JsonKeysAreExact) {
 // The tool prints the library's numbers in full: reading them back gives the same doubles.
 TEST(Efficiency, ExactValuesRoundTripBitForBit) {
     const std::vector<double> z{1.0000001, 10, 50, 123.456, 240.8, 1000, 1e7};
-    const ToolRun r = run_tool({"efficiency", "--z", "1.0000001,10,50,123.456,240.8,1000,1e7",
+    const ToolRun r = run_tool({"efficiency", "--z-m", "1.0000001,10,50,123.456,240.8,1000,1e7",
                                 "--format", "json", "--details"});
     ASSERT_EQ(r.status, 0) << r.err;
     const auto rows = json_lines(r.out);
     ASSERT_EQ(rows.size(), z.size());
     const auto results = lm::ExactModel(lm::Scene::paper_fig6(), {1e-10}).on_grid(z);
     for (std::size_t i = 0; i < z.size(); ++i) {
-        EXPECT_EQ(number(rows[i], "z"), z[i]);
+        EXPECT_EQ(number(rows[i], "z_m"), z[i]);
         EXPECT_EQ(number(rows[i], "eta"), results[i].eta) << "z = " << z[i];
         EXPECT_EQ(number(rows[i], "signal"), lm::signal_strength(results[i].eta, z[i]));
         EXPECT_EQ(number(rows[i], "error"), results[i].error_estimate);
@@ -448,14 +468,28 @@ TEST(Efficiency, ExactValuesRoundTripBitForBit) {
 }
 
 TEST(Efficiency, OptionsReachTheScene) {
-    const ToolRun r =
-        run_tool({"efficiency", "--z",        "80,500", "--format",   "json",     "--D",
-                  "0.3",        "--f",        "0.9",    "--Do",       "0.04",     "--Dt",
-                  "0.03",       "--theta",    "2e-4",   "--df",       "8e-4",     "--na",
-                  "0.22",       "--q",        "-1e-3",  "--fiber-dx", "1e-4",     "--fiber-dy",
-                  "-5e-5",      "--tilt-x",   "1e-5",   "--tilt-y",   "2e-5",     "--offset-x",
-                  "0.1",        "--offset-y", "-0.05",  "--profile",  "gaussian", "--truncation",
-                  "1.5",        "--tol",      "1e-8"});
+    // q and the lateral offsets in um, the model's values in m (the tool divides by 1e6,
+    // which gives the double nearest to the value in m).
+    const ToolRun r = run_tool({"efficiency", "--z-m",
+                                "80,500",     "--format",
+                                "json",       "--mirror-diameter-m",
+                                "0.3",        "--focal-length-m",
+                                "0.9",        "--obstruction-diameter-m",
+                                "0.04",       "--beam-diameter-m",
+                                "0.03",       "--beam-divergence-rad",
+                                "2e-4",       "--core-diameter-m",
+                                "8e-4",       "--numerical-aperture",
+                                "0.22",       "--q-um",
+                                "-1000",      "--fiber-dx-um",
+                                "100",        "--fiber-dy-um",
+                                "-50",        "--tilt-x-rad",
+                                "1e-5",       "--tilt-y-rad",
+                                "2e-5",       "--offset-x-um",
+                                "100000",     "--offset-y-um",
+                                "-50000",     "--profile",
+                                "gaussian",   "--truncation",
+                                "1.5",        "--tol",
+                                "1e-8"});
     ASSERT_EQ(r.status, 0) << r.err;
     const auto rows = json_lines(r.out);
     ASSERT_EQ(rows.size(), 2u);
@@ -473,8 +507,8 @@ TEST(Efficiency, OptionsReachTheScene) {
     EXPECT_EQ(number(rows[0], "eta"), results[0].eta);
     EXPECT_EQ(number(rows[1], "eta"), results[1].eta);
 
-    const ToolRun tophat = run_tool(
-        {"efficiency", "--z", "80", "--format", "json", "--profile", "tophat", "--method", "blur"});
+    const ToolRun tophat = run_tool({"efficiency", "--z-m", "80", "--format", "json", "--profile",
+                                     "top-hat", "--method", "blur"});
     ASSERT_EQ(tophat.status, 0) << tophat.err;
     const auto blur_rows = json_lines(tophat.out);
     ASSERT_EQ(blur_rows.size(), 1u);
@@ -482,7 +516,7 @@ TEST(Efficiency, OptionsReachTheScene) {
 }
 
 TEST(Efficiency, MonteCarloRowsCarryAStandardErrorAndAreReproducible) {
-    const std::vector<std::string> args{"efficiency", "--method",      "mc",  "--z",
+    const std::vector<std::string> args{"efficiency", "--method",      "mc",  "--z-m",
                                         "50,150,300", "--beam-points", "20",  "--mirror-points",
                                         "2000",       "--format",      "json"};
     const ToolRun a = run_tool(args);
@@ -515,8 +549,8 @@ TEST(Efficiency, DetailsShowThatAnAlignedSceneNeedsNoTwoDimensionalIntegral) {
     EXPECT_GT(paths["radial_1d"], 0);
     EXPECT_EQ(paths.size(), 2u) << "unexpected paths for a coaxial scene";
 
-    const ToolRun misaligned = run_tool(
-        {"efficiency", "--details", "--z", "100,150,200", "--fiber-dx", "1e-4", "--tol", "1e-8"});
+    const ToolRun misaligned = run_tool({"efficiency", "--details", "--z-m", "100,150,200",
+                                         "--fiber-dx-um", "100", "--tol", "1e-8"});
     ASSERT_EQ(misaligned.status, 0) << misaligned.err;
     const auto rows = lines_of(misaligned.out);
     ASSERT_EQ(rows.size(), 4u);
@@ -540,96 +574,112 @@ TEST(Errors, EachNamesTheOptionInOneLineWithStatus2) {
         {{"frobnicate"}, "frobnicate"},
         {{"help", "frobnicate"}, "frobnicate"},
         {{"table1", "--format", "xml"}, "--format"},
-        {{"table1", "--D", "1"}, "--D"},
+        {{"table1", "--mirror-diameter-m", "1"}, "--mirror-diameter-m"},
         {{"table1", "extra"}, "extra"},
         {{"efficiency", "--bogus", "1"}, "--bogus"},
-        {{"efficiency", "--D"}, "--D"},
-        {{"efficiency", "--D", "--f", "1"}, "--D"},
-        {{"efficiency", "--D", "abc"}, "--D"},
-        {{"efficiency", "--D", "0.4x"}, "--D"},
-        {{"efficiency", "--D", ""}, "--D"},
-        {{"efficiency", "--D", "nan"}, "--D"},
-        {{"efficiency", "--D", "inf"}, "--D"},
-        {{"efficiency", "--f", "-inf"}, "--f"},
-        {{"efficiency", "--D", "1e999"}, "--D"},
-        {{"efficiency", "--D", "0.4", "--D", "0.5"}, "--D"},
-        {{"efficiency", "--D=abc"}, "--D"},
+        {{"efficiency", "--mirror-diameter-m"}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", "--focal-length-m", "1"}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", "abc"}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", "0.4x"}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", ""}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", "nan"}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", "inf"}, "--mirror-diameter-m"},
+        {{"efficiency", "--focal-length-m", "-inf"}, "--focal-length-m"},
+        {{"efficiency", "--mirror-diameter-m", "1e999"}, "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m", "0.4", "--mirror-diameter-m", "0.5"},
+         "--mirror-diameter-m"},
+        {{"efficiency", "--mirror-diameter-m=abc"}, "--mirror-diameter-m"},
         {{"efficiency", "--details=1"}, "--details"},
         {{"efficiency", "stray"}, "stray"},
-        {{"efficiency", "--D", "0"}, "--D"},
-        {{"efficiency", "--f", "0"}, "--f"},
-        {{"efficiency", "--Do", "0.5"}, "--Do"},
-        {{"efficiency", "--Do", "-0.01"}, "--Do"},
-        {{"efficiency", "--Dt", "-1"}, "--Dt"},
-        {{"efficiency", "--theta", "-1e-3"}, "--theta"},
-        {{"efficiency", "--df", "0"}, "--df"},
-        {{"efficiency", "--na", "1"}, "--na"},
-        {{"efficiency", "--q", "0.6"}, "--q"},
-        {{"efficiency", "--f", "0.1", "--q", "0.06", "--z", "50"}, "--q"},  // |q| < f/2
-        {{"efficiency", "--fiber-dx", "2"}, "--fiber-dx"},
-        {{"efficiency", "--fiber-dy", "-2"}, "--fiber-dy"},
-        {{"efficiency", "--tilt-x", "0.2"}, "--tilt-x"},
-        {{"efficiency", "--tilt-y", "-0.2"}, "--tilt-y"},
-        {{"efficiency", "--offset-x", "1000"}, "--offset-x"},
-        {{"efficiency", "--offset-y", "-1000"}, "--offset-y"},
+        {{"efficiency", "--mirror-diameter-m", "0"}, "--mirror-diameter-m"},
+        {{"efficiency", "--focal-length-m", "0"}, "--focal-length-m"},
+        {{"efficiency", "--obstruction-diameter-m", "0.5"}, "--obstruction-diameter-m"},
+        {{"efficiency", "--obstruction-diameter-m", "-0.01"}, "--obstruction-diameter-m"},
+        {{"efficiency", "--beam-diameter-m", "-1"}, "--beam-diameter-m"},
+        {{"efficiency", "--beam-divergence-rad", "-1e-3"}, "--beam-divergence-rad"},
+        {{"efficiency", "--core-diameter-m", "0"}, "--core-diameter-m"},
+        {{"efficiency", "--numerical-aperture", "1"}, "--numerical-aperture"},
+        {{"efficiency", "--q-um", "600000"}, "--q-um"},
+        {{"efficiency", "--focal-length-m", "0.1", "--q-um", "60000", "--z-m", "50"},
+         "--q-um"},  // |q| < f/2
+        {{"efficiency", "--fiber-dx-um", "2e6"}, "--fiber-dx-um"},
+        {{"efficiency", "--fiber-dy-um", "-2e6"}, "--fiber-dy-um"},
+        {{"efficiency", "--tilt-x-rad", "0.2"}, "--tilt-x-rad"},
+        {{"efficiency", "--tilt-y-rad", "-0.2"}, "--tilt-y-rad"},
+        {{"efficiency", "--offset-x-um", "1e9"}, "--offset-x-um"},
+        {{"efficiency", "--offset-y-um", "-1e9"}, "--offset-y-um"},
+        {{"efficiency", "--q", "1e-3"}, "--q"},  // the names without a unit are gone
+        {{"efficiency", "--D", "0.4"}, "--D"},
+        {{"efficiency", "--profile", "tophat"}, "--profile"},
         {{"efficiency", "--profile", "flat"}, "--profile"},
         {{"efficiency", "--truncation", "0.01"}, "--truncation"},
-        {{"efficiency", "--profile", "tophat", "--truncation", "2"}, "--truncation"},
+        {{"efficiency", "--profile", "top-hat", "--truncation", "2"}, "--truncation"},
         {{"efficiency", "--method", "fast"}, "--method"},
         {{"efficiency", "--format", "text"}, "--format"},
-        {{"efficiency", "--z", "0.5"}, "--z"},       // at or below f: no real image
-        {{"efficiency", "--z", "50,1,100"}, "--z"},  // every altitude checked up front
-        {{"efficiency", "--z", "1e13"}, "--z"},
-        {{"efficiency", "--z", "10:5:1"}, "--z"},
-        {{"efficiency", "--z", "10:20:0"}, "--z"},
-        {{"efficiency", "--z", "10:20:-1"}, "--z"},
-        {{"efficiency", "--z", "10:20"}, "--z"},
-        {{"efficiency", "--z", "10:20:1:2"}, "--z"},
-        {{"efficiency", "--z", "2:1e9:1e-1"}, "--z"},  // 1e10 altitudes
-        {{"efficiency", "--z", "10,,20"}, "--z"},
-        {{"efficiency", "--z", "10,20,"}, "--z"},
-        {{"efficiency", "--z", "10,x"}, "--z"},
+        {{"efficiency", "--z-m", "0.5"}, "--z-m"},       // at or below f: no real image
+        {{"efficiency", "--z-m", "50,1,100"}, "--z-m"},  // every altitude checked up front
+        {{"efficiency", "--z-m", "1e13"}, "--z-m"},
+        {{"efficiency", "--z-m", "10:5:1"}, "--z-m"},
+        {{"efficiency", "--z-m", "10:20:0"}, "--z-m"},
+        {{"efficiency", "--z-m", "10:20:-1"}, "--z-m"},
+        {{"efficiency", "--z-m", "10:20"}, "--z-m"},
+        {{"efficiency", "--z-m", "10:20:1:2"}, "--z-m"},
+        {{"efficiency", "--z-m", "2:1e9:1e-1"}, "--z-m"},  // 1e10 altitudes
+        {{"efficiency", "--z-m", "10,,20"}, "--z-m"},
+        {{"efficiency", "--z-m", "10,20,"}, "--z-m"},
+        {{"efficiency", "--z-m", "10,x"}, "--z-m"},
         {{"efficiency", "--tol", "0"}, "--tol"},
         {{"efficiency", "--tol", "1"}, "--tol"},
         {{"efficiency", "--method", "blur", "--tol", "1e-8"}, "--tol"},
         {{"efficiency", "--seed", "3"}, "--seed"},  // mc only
         {{"efficiency", "--method", "mc", "--seed", "-1"}, "--seed"},
         {{"efficiency", "--method", "mc", "--seed", "1.5"}, "--seed"},
-        {{"efficiency", "--method", "mc", "--beam-points", "0", "--z", "100"}, "--beam-points"},
-        {{"efficiency", "--method", "mc", "--mirror-points", "0", "--z", "100"}, "--mirror-points"},
+        {{"efficiency", "--method", "mc", "--beam-points", "0", "--z-m", "100"}, "--beam-points"},
+        {{"efficiency", "--method", "mc", "--mirror-points", "0", "--z-m", "100"},
+         "--mirror-points"},
         {{"efficiency", "--method", "blur", "--details"}, "--details"},
-        {{"design"}, "--D"},
+        {{"design"}, "--mirror-diameter-m"},
         {with(kDesignArgs, {"--format", "csv"}), "--format"},
-        {with(kDesignArgs, {"--na", "0.3"}), "--na"},
-        {{"design", "--D", "0.4", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.05", "--theta",
+        {with(kDesignArgs, {"--numerical-aperture", "0.3"}), "--numerical-aperture"},
+        {{"design", "--mirror-diameter-m", "0.4", "--core-diameter-m", "1e-3", "--beam-diameter-m",
+          "0.05", "--obstruction-diameter-m", "0.05", "--beam-divergence-rad", "0.09e-3"},
+         "--numerical-aperture"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0.2",
+          "--beam-diameter-m", "0.05", "--obstruction-diameter-m", "0.05", "--beam-divergence-rad",
           "0.09e-3"},
-         "--na"},
-        {{"design", "--D", "0.4", "--na", "0.2", "--Dt", "0.05", "--Do", "0.05", "--theta",
+         "--core-diameter-m"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0.2",
+          "--core-diameter-m", "1e-3", "--obstruction-diameter-m", "0.05", "--beam-divergence-rad",
           "0.09e-3"},
-         "--df"},
-        {{"design", "--D", "0.4", "--na", "0.2", "--df", "1e-3", "--Do", "0.05", "--theta",
+         "--beam-diameter-m"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0.2",
+          "--core-diameter-m", "1e-3", "--beam-diameter-m", "0.05", "--beam-divergence-rad",
           "0.09e-3"},
-         "--Dt"},
-        {{"design", "--D", "0.4", "--na", "0.2", "--df", "1e-3", "--Dt", "0.05", "--theta",
-          "0.09e-3"},
-         "--Do"},
-        {{"design", "--D", "0.4", "--na", "0.2", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.05"},
-         "--theta"},
-        {{"design", "--D", "0.4", "--na", "0", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.05",
-          "--theta", "0.09e-3"},
-         "--na"},
-        {{"design", "--D", "0.4", "--na", "1e-5", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.05",
-          "--theta", "0.09e-3"},
-         "--na"},  // Eq. (27) gives f = 20 km
-        {{"design", "--D", "0.4", "--na", "0.2", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.5",
-          "--theta", "0.09e-3"},
-         "--Do"},
-        {{"design", "--D", "-0.4", "--na", "0.2", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.05",
-          "--theta", "0.09e-3"},
-         "--D"},
-        {{"design", "--D", "0.4", "--na", "0.2", "--df", "1e-3", "--Dt", "0.05", "--Do", "0.05",
-          "--theta", "1"},
-         "--theta"},
+         "--obstruction-diameter-m"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0.2",
+          "--core-diameter-m", "1e-3", "--beam-diameter-m", "0.05", "--obstruction-diameter-m",
+          "0.05"},
+         "--beam-divergence-rad"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0", "--core-diameter-m",
+          "1e-3", "--beam-diameter-m", "0.05", "--obstruction-diameter-m", "0.05",
+          "--beam-divergence-rad", "0.09e-3"},
+         "--numerical-aperture"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "1e-5",
+          "--core-diameter-m", "1e-3", "--beam-diameter-m", "0.05", "--obstruction-diameter-m",
+          "0.05", "--beam-divergence-rad", "0.09e-3"},
+         "--numerical-aperture"},  // Eq. (27) gives f = 20 km
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0.2",
+          "--core-diameter-m", "1e-3", "--beam-diameter-m", "0.05", "--obstruction-diameter-m",
+          "0.5", "--beam-divergence-rad", "0.09e-3"},
+         "--obstruction-diameter-m"},
+        {{"design", "--mirror-diameter-m", "-0.4", "--numerical-aperture", "0.2",
+          "--core-diameter-m", "1e-3", "--beam-diameter-m", "0.05", "--obstruction-diameter-m",
+          "0.05", "--beam-divergence-rad", "0.09e-3"},
+         "--mirror-diameter-m"},
+        {{"design", "--mirror-diameter-m", "0.4", "--numerical-aperture", "0.2",
+          "--core-diameter-m", "1e-3", "--beam-diameter-m", "0.05", "--obstruction-diameter-m",
+          "0.05", "--beam-divergence-rad", "1"},
+         "--beam-divergence-rad"},
     };
     for (const auto& c : cases) {
         std::string cmd;
@@ -647,25 +697,61 @@ TEST(Errors, EachNamesTheOptionInOneLineWithStatus2) {
     }
 }
 
+// An option given in um is answered in um, whatever unit the model checks it in.
+TEST(Errors, OutOfRangeMessagesSpeakTheOptionsUnit) {
+    const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
+        {{"efficiency", "--q-um", "600000"},
+         "--q-um: q = 600000 um is out of range: must be finite and in (-500000, 500000) um"},
+        {{"efficiency", "--focal-length-m", "0.1", "--q-um", "60000", "--z-m", "50"},
+         "--q-um: q = 60000 um is out of range: must be finite and in (-50000, 50000) um"},
+        {{"efficiency", "--fiber-dx-um", "2e6"},
+         "--fiber-dx-um: fiber_dx = 2000000 um is out of range: must be finite and in "
+         "[-1000000, 1000000] um"},
+        {{"efficiency", "--offset-y-um", "-1e9"},
+         "--offset-y-um: offset_y = -1000000000 um is out of range: must be finite and in "
+         "[-100000000, 100000000] um"},
+    };
+    for (const auto& [args, line] : cases) {
+        const ToolRun r = run_tool(args);
+        EXPECT_EQ(r.status, 2);
+        EXPECT_EQ(r.err, "lidar-model: error: " + line + "\n");
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Help
 
 const std::map<std::string, std::vector<std::string>> kOptions{
     {"table1", {"--format", "--help"}},
-    {"design", {"--D", "--na", "--df", "--Dt", "--Do", "--theta", "--format", "--help"}},
-    {"efficiency", {"--D",           "--f",
-                    "--Do",          "--Dt",
-                    "--theta",       "--df",
-                    "--na",          "--q",
-                    "--fiber-dx",    "--fiber-dy",
-                    "--tilt-x",      "--tilt-y",
-                    "--offset-x",    "--offset-y",
-                    "--profile",     "--truncation",
-                    "--z",           "--method",
-                    "--tol",         "--seed",
-                    "--beam-points", "--mirror-points",
-                    "--details",     "--format",
-                    "--help"}},
+    {"design",
+     {"--mirror-diameter-m", "--numerical-aperture", "--core-diameter-m", "--beam-diameter-m",
+      "--obstruction-diameter-m", "--beam-divergence-rad", "--format", "--help"}},
+    {"efficiency",
+     {"--mirror-diameter-m",
+      "--focal-length-m",
+      "--obstruction-diameter-m",
+      "--beam-diameter-m",
+      "--beam-divergence-rad",
+      "--core-diameter-m",
+      "--numerical-aperture",
+      "--q-um",
+      "--fiber-dx-um",
+      "--fiber-dy-um",
+      "--tilt-x-rad",
+      "--tilt-y-rad",
+      "--offset-x-um",
+      "--offset-y-um",
+      "--profile",
+      "--truncation",
+      "--z-m",
+      "--method",
+      "--tol",
+      "--seed",
+      "--beam-points",
+      "--mirror-points",
+      "--details",
+      "--format",
+      "--help"}},
 };
 
 TEST(Help, EveryFormPrintsToStdoutWithStatus0) {
@@ -675,7 +761,7 @@ TEST(Help, EveryFormPrintsToStdoutWithStatus0) {
                                                {"help"},
                                                {"help", "efficiency"},
                                                {"efficiency", "--help"},
-                                               {"efficiency", "--z", "1", "--help"},
+                                               {"efficiency", "--z-m", "1", "--help"},
                                                {"design", "--help"},
                                                {"table1", "--help"}}) {
         const ToolRun r = run_tool(args);
@@ -709,11 +795,16 @@ TEST(Help, DocumentsEveryOptionWithItsDefault) {
     const auto entry = [&](const std::string& option) {
         return help_entry(eff.out, option).value_or("");
     };
-    EXPECT_NE(entry("--f").find("focal length f, m (default 1.00)"), std::string::npos);
-    EXPECT_NE(entry("--z").find("m: "), std::string::npos) << entry("--z");
-    EXPECT_NE(entry("--z").find("(default 3.75:15360:3.75)"), std::string::npos) << entry("--z");
-    EXPECT_NE(entry("--theta").find("rad (default 0.09e-3)"), std::string::npos);
-    EXPECT_NE(entry("--tilt-y").find("rad (default 0)"), std::string::npos);
+    EXPECT_NE(entry("--focal-length-m").find("focal length f, m (default 1.00)"),
+              std::string::npos);
+    EXPECT_NE(entry("--z-m").find("m: "), std::string::npos) << entry("--z-m");
+    EXPECT_NE(entry("--z-m").find("(default 3.75:15360:3.75)"), std::string::npos)
+        << entry("--z-m");
+    EXPECT_NE(entry("--beam-divergence-rad").find("rad (default 0.09e-3)"), std::string::npos);
+    EXPECT_NE(entry("--tilt-y-rad").find("rad (default 0)"), std::string::npos);
+    EXPECT_NE(entry("--q-um").find("um (> 0: beyond it) (default 2240)"), std::string::npos)
+        << entry("--q-um");
+    EXPECT_NE(entry("--fiber-dx-um").find("um (default 0)"), std::string::npos);
     // Every line fits a terminal.
     for (const auto& line : lines_of(all.out)) EXPECT_LE(line.size(), 100u) << line;
 }

@@ -242,7 +242,7 @@ ToolRun calibrate(const std::string& path, const std::vector<std::string>& more 
     return run_tool(with({"calibrate", "--profiles", path}, more));
 }
 
-// The library's profiles for `scene` at the stage positions: q_k = sign (s_k - s0) 1e-6 m,
+// The library's profiles for `scene` at the stage positions: q_k = sign (s_k - s0) (um),
 // profile k drawn with seed + k, as simulate documents.
 std::vector<lm::Profile> library_profiles(const lm::SignalScene& scene, double s0_um,
                                           const std::vector<double>& positions_um, int sign,
@@ -261,19 +261,20 @@ std::vector<lm::Profile> library_profiles(const lm::SignalScene& scene, double s
 // ---------------------------------------------------------------------------------------
 // simulate
 
-const std::vector<std::string> kInstrumentKeys{"D_m",
-                                               "f_m",
-                                               "Do_m",
-                                               "df_m",
-                                               "na",
-                                               "Dt_m",
-                                               "theta_rad",
+// Named as the configuration's keys and the options (docs/GLOSSARY.md).
+const std::vector<std::string> kInstrumentKeys{"mirror_diameter_m",
+                                               "focal_length_m",
+                                               "obstruction_diameter_m",
+                                               "core_diameter_m",
+                                               "numerical_aperture",
+                                               "beam_diameter_m",
+                                               "beam_divergence_rad",
                                                "profile",
                                                "truncation",
                                                "detector",
                                                "pulse_length_m",
                                                "sample_interval_s",
-                                               "wavelength_m",
+                                               "wavelength_nm",
                                                "repetition_rate_hz",
                                                "sign"};
 
@@ -289,32 +290,32 @@ TEST(Simulate, WritesOneDocumentWithAProfilePerPositionAndTheTruth) {
     EXPECT_EQ(keys_of(doc),
               (std::vector<std::string>{"format", "version", "instrument", "profiles", "truth"}));
     EXPECT_EQ(str(doc, "format"), "lidar-focus-profiles");
-    EXPECT_EQ(num(doc, "version"), 1.0);
+    EXPECT_EQ(num(doc, "version"), 2.0);
 
     // The instrument is the reference scene's, as the estimator knows it.
     const json::value& in = doc.at("instrument");
     EXPECT_EQ(keys_of(in), kInstrumentKeys);
     const lm::SignalScene ref = lm::SignalScene::reference();
     const lm::FocusInstrument inst = lm::FocusInstrument::of(ref, +1);
-    EXPECT_EQ(num(in, "D_m"), inst.optics.receiver().mirror_diameter_m());
-    EXPECT_EQ(num(in, "f_m"), inst.optics.receiver().focal_length_m());
-    EXPECT_EQ(num(in, "Do_m"), inst.optics.receiver().obstruction_diameter_m());
-    EXPECT_EQ(num(in, "df_m"), inst.optics.fiber().core_diameter_m());
-    EXPECT_EQ(num(in, "na"), inst.optics.fiber().numerical_aperture());
-    EXPECT_EQ(num(in, "Dt_m"), inst.optics.beam().initial_diameter_m());
-    EXPECT_EQ(num(in, "theta_rad"), inst.optics.beam().divergence_rad());
+    EXPECT_EQ(num(in, "mirror_diameter_m"), inst.optics.receiver().mirror_diameter_m());
+    EXPECT_EQ(num(in, "focal_length_m"), inst.optics.receiver().focal_length_m());
+    EXPECT_EQ(num(in, "obstruction_diameter_m"), inst.optics.receiver().obstruction_diameter_m());
+    EXPECT_EQ(num(in, "core_diameter_m"), inst.optics.fiber().core_diameter_m());
+    EXPECT_EQ(num(in, "numerical_aperture"), inst.optics.fiber().numerical_aperture());
+    EXPECT_EQ(num(in, "beam_diameter_m"), inst.optics.beam().initial_diameter_m());
+    EXPECT_EQ(num(in, "beam_divergence_rad"), inst.optics.beam().divergence_rad());
     EXPECT_EQ(str(in, "profile"), "gaussian");
     EXPECT_EQ(num(in, "truncation"), inst.optics.beam().truncation());
     EXPECT_EQ(num(in, "pulse_length_m"), inst.pulse_length_m);
     EXPECT_EQ(num(in, "sample_interval_s"), inst.sample_interval_s);
-    EXPECT_EQ(num(in, "wavelength_m"), ref.laser().wavelength_m());
+    EXPECT_EQ(num(in, "wavelength_nm"), 532.0);
     EXPECT_EQ(num(in, "repetition_rate_hz"), ref.laser().repetition_rate_hz());
     EXPECT_EQ(num(in, "sign"), 1.0);
     const json::value& det = in.at("detector");
     const auto& pc = std::get<lm::PhotonCountingDetector>(ref.detector());
     EXPECT_EQ(keys_of(det),
               (std::vector<std::string>{"kind", "efficiency", "dead_time_s", "dark_rate_hz"}));
-    EXPECT_EQ(str(det, "kind"), "photon_counting");
+    EXPECT_EQ(str(det, "kind"), "photon-counting");
     EXPECT_EQ(num(det, "efficiency"), pc.efficiency);
     EXPECT_EQ(num(det, "dead_time_s"), pc.dead_time_s);
     EXPECT_EQ(num(det, "dark_rate_hz"), pc.dark_rate_hz);
@@ -324,13 +325,13 @@ TEST(Simulate, WritesOneDocumentWithAProfilePerPositionAndTheTruth) {
     for (std::size_t k = 0; k < profiles.size(); ++k) {
         SCOPED_TRACE("profile " + std::to_string(k));
         const json::value& p = profiles[k];
-        EXPECT_EQ(keys_of(p), (std::vector<std::string>{"stage_position_um", "shots", "bin_width_m",
+        EXPECT_EQ(keys_of(p), (std::vector<std::string>{"position_um", "shots", "bin_width_m",
                                                         "first_bin_range_m", "kind", "values"}));
-        EXPECT_EQ(num(p, "stage_position_um"), kPositions[k]);
+        EXPECT_EQ(num(p, "position_um"), kPositions[k]);
         EXPECT_EQ(num(p, "shots"), 40000.0);
         EXPECT_EQ(num(p, "bin_width_m"), ref.sampling().bin_width_m());
         EXPECT_EQ(num(p, "first_bin_range_m"), ref.sampling().first_bin_range_m());
-        EXPECT_EQ(str(p, "kind"), "photon_counting");
+        EXPECT_EQ(str(p, "kind"), "photon-counting");
         EXPECT_EQ(p.at("values").get_array().size(), 4096u);
     }
 
@@ -338,19 +339,19 @@ TEST(Simulate, WritesOneDocumentWithAProfilePerPositionAndTheTruth) {
     EXPECT_EQ(num(truth, "s0_um"), 1234.0);
     EXPECT_EQ(num(truth, "seed"), 7.0);
     for (const char* k :
-         {"fiber_dx_m", "fiber_dy_m", "tilt_x_rad", "tilt_y_rad", "offset_x_m", "offset_y_m"}) {
+         {"fiber_dx_um", "fiber_dy_um", "tilt_x_rad", "tilt_y_rad", "offset_x_um", "offset_y_um"}) {
         EXPECT_EQ(num(truth, k), 0.0) << k;
     }
     const json::array& seeds = truth.at("profile_seeds").get_array();
     ASSERT_EQ(seeds.size(), 4u);
     for (std::size_t k = 0; k < 4; ++k) EXPECT_EQ(num(seeds[k]), 7.0 + static_cast<double>(k));
     const json::value& scene = truth.at("scene");
-    EXPECT_EQ(num(scene, "pulse_energy_J"), ref.laser().pulse_energy_J());
+    EXPECT_EQ(num(scene, "pulse_energy_j"), ref.laser().pulse_energy_J());
     EXPECT_EQ(num(scene, "station_altitude_m"), ref.atmosphere().station_altitude_m());
-    EXPECT_EQ(num(scene, "sky_radiance_W_per_m2_sr_nm"), ref.sky().radiance_W_per_m2_sr_nm);
+    EXPECT_EQ(num(scene, "sky_radiance_w_per_m2_sr_nm"), ref.sky().radiance_W_per_m2_sr_nm);
     const json::array& layers = scene.at("aerosol").get_array();
     ASSERT_EQ(layers.size(), ref.atmosphere().layers().size());
-    EXPECT_EQ(str(layers[0], "kind"), "bl");
+    EXPECT_EQ(str(layers[0], "kind"), "boundary-layer");
     EXPECT_EQ(num(layers[0], "top_m"), ref.atmosphere().layers()[0].top_m);
     EXPECT_EQ(num(layers[0], "edge_m"), ref.atmosphere().layers()[0].edge_m);
     EXPECT_EQ(num(layers[0], "extinction_per_m"), ref.atmosphere().layers()[0].extinction_per_m);
@@ -397,97 +398,98 @@ TEST(Simulate, SameSeedSameFileOtherSeedOtherValues) {
 }
 
 TEST(Simulate, OptionsReachTheFile) {
-    const std::string path = simulate({"simulate",
-                                       "--true-s0-um",
-                                       "-50",
-                                       "--positions-um",
-                                       "100",
-                                       "--shots",
-                                       "1000",
-                                       "--seed",
-                                       "1",
-                                       "--sign",
-                                       "-1",
-                                       "--D",
-                                       "0.3",
-                                       "--f",
-                                       "0.9",
-                                       "--Do",
-                                       "0.04",
-                                       "--Dt",
-                                       "0.03",
-                                       "--theta",
-                                       "2e-4",
-                                       "--df",
-                                       "8e-4",
-                                       "--na",
-                                       "0.22",
-                                       "--profile",
-                                       "tophat",
-                                       "--fiber-dx",
-                                       "1e-4",
-                                       "--tilt-y",
-                                       "2e-5",
-                                       "--wavelength",
-                                       "1064e-9",
-                                       "--pulse-energy",
-                                       "5e-6",
-                                       "--pulse-duration",
-                                       "5e-9",
-                                       "--rep-rate",
-                                       "2000",
-                                       "--sample-interval",
-                                       "50e-9",
-                                       "--bins",
-                                       "512",
-                                       "--detector",
-                                       "analog",
-                                       "--efficiency",
-                                       "0.2",
-                                       "--analog-gain",
-                                       "2e-3",
-                                       "--analog-noise",
-                                       "0.1",
-                                       "--adc-bits",
-                                       "14",
-                                       "--adc-range",
-                                       "1000",
-                                       "--sky-radiance",
-                                       "0.05",
-                                       "--filter-bandwidth",
-                                       "1",
-                                       "--station-altitude",
-                                       "1500",
-                                       "--aerosol",
-                                       "bl:0:1000:100:2e-4:40;cloud:3000:3500:50:1e-3:20"},
-                                      "options.json");
+    const std::string path =
+        simulate({"simulate",
+                  "--true-s0-um",
+                  "-50",
+                  "--positions-um",
+                  "100",
+                  "--shots",
+                  "1000",
+                  "--seed",
+                  "1",
+                  "--sign",
+                  "-1",
+                  "--mirror-diameter-m",
+                  "0.3",
+                  "--focal-length-m",
+                  "0.9",
+                  "--obstruction-diameter-m",
+                  "0.04",
+                  "--beam-diameter-m",
+                  "0.03",
+                  "--beam-divergence-rad",
+                  "2e-4",
+                  "--core-diameter-m",
+                  "8e-4",
+                  "--numerical-aperture",
+                  "0.22",
+                  "--profile",
+                  "top-hat",
+                  "--fiber-dx-um",
+                  "100",
+                  "--tilt-y-rad",
+                  "2e-5",
+                  "--wavelength-nm",
+                  "1064",
+                  "--pulse-energy-j",
+                  "5e-6",
+                  "--pulse-duration-s",
+                  "5e-9",
+                  "--repetition-rate-hz",
+                  "2000",
+                  "--sample-interval-s",
+                  "50e-9",
+                  "--bins",
+                  "512",
+                  "--detector",
+                  "analog",
+                  "--efficiency",
+                  "0.2",
+                  "--mv-per-photoelectron",
+                  "2e-3",
+                  "--noise-rms-mv",
+                  "0.1",
+                  "--adc-bits",
+                  "14",
+                  "--input-range-mv",
+                  "1000",
+                  "--sky-radiance-w-per-m2-sr-nm",
+                  "0.05",
+                  "--filter-bandwidth-nm",
+                  "1",
+                  "--station-altitude-m",
+                  "1500",
+                  "--aerosol",
+                  "boundary-layer:0:1000:100:2e-4:40;cloud:3000:3500:50:1e-3:20"},
+                 "options.json");
     const json::value doc = parse(slurp(path));
     const json::value& in = doc.at("instrument");
-    EXPECT_EQ(num(in, "D_m"), 0.3);
-    EXPECT_EQ(num(in, "f_m"), 0.9);
-    EXPECT_EQ(num(in, "Do_m"), 0.04);
-    EXPECT_EQ(num(in, "Dt_m"), 0.03);
-    EXPECT_EQ(num(in, "theta_rad"), 2e-4);
-    EXPECT_EQ(num(in, "df_m"), 8e-4);
-    EXPECT_EQ(num(in, "na"), 0.22);
-    EXPECT_EQ(str(in, "profile"), "tophat");
-    EXPECT_EQ(num(in, "wavelength_m"), 1064e-9);
+    EXPECT_EQ(num(in, "mirror_diameter_m"), 0.3);
+    EXPECT_EQ(num(in, "focal_length_m"), 0.9);
+    EXPECT_EQ(num(in, "obstruction_diameter_m"), 0.04);
+    EXPECT_EQ(num(in, "beam_diameter_m"), 0.03);
+    EXPECT_EQ(num(in, "beam_divergence_rad"), 2e-4);
+    EXPECT_EQ(num(in, "core_diameter_m"), 8e-4);
+    EXPECT_EQ(num(in, "numerical_aperture"), 0.22);
+    EXPECT_EQ(str(in, "profile"), "top-hat");
+    EXPECT_EQ(num(in, "wavelength_nm"), 1064.0);
     EXPECT_EQ(num(in, "repetition_rate_hz"), 2000.0);
     EXPECT_EQ(num(in, "sample_interval_s"), 50e-9);
     EXPECT_EQ(num(in, "pulse_length_m"), lm::Laser(1064e-9, 5e-6, 5e-9, 2000).pulse_length_m());
     EXPECT_EQ(num(in, "sign"), -1.0);
     const json::value& det = in.at("detector");
-    EXPECT_EQ(keys_of(det), (std::vector<std::string>{"kind", "efficiency", "mV_per_photoelectron",
-                                                      "excess_noise_factor", "noise_rms_mV",
-                                                      "offset_mV", "adc_bits", "input_range_mV"}));
+    EXPECT_EQ(keys_of(det), (std::vector<std::string>{"kind", "efficiency", "mv_per_photoelectron",
+                                                      "excess_noise_factor", "noise_rms_mv",
+                                                      "offset_mv", "adc_bits", "input_range_mv"}));
     EXPECT_EQ(str(det, "kind"), "analog");
     EXPECT_EQ(num(det, "efficiency"), 0.2);
-    EXPECT_EQ(num(det, "mV_per_photoelectron"), 2e-3);
+    EXPECT_EQ(num(det, "mv_per_photoelectron"), 2e-3);
     EXPECT_EQ(num(det, "excess_noise_factor"), lm::AnalogDetector{}.excess_noise_factor);
-    EXPECT_EQ(num(det, "noise_rms_mV"), 0.1);
-    EXPECT_EQ(num(det, "offset_mV"), lm::AnalogDetector{}.offset_mV);
+    EXPECT_EQ(num(det, "noise_rms_mv"), 0.1);
+    EXPECT_EQ(num(det, "offset_mv"), lm::AnalogDetector{}.offset_mV);
     EXPECT_EQ(num(det, "adc_bits"), 14.0);
-    EXPECT_EQ(num(det, "input_range_mV"), 1000.0);
+    EXPECT_EQ(num(det, "input_range_mv"), 1000.0);
 
     const json::array& profiles = doc.at("profiles").get_array();
     ASSERT_EQ(profiles.size(), 1u);
@@ -496,14 +498,14 @@ TEST(Simulate, OptionsReachTheFile) {
     EXPECT_EQ(profiles[0].at("values").get_array().size(), 512u);
 
     const json::value& truth = doc.at("truth");
-    EXPECT_EQ(num(truth, "fiber_dx_m"), 1e-4);
+    EXPECT_EQ(num(truth, "fiber_dx_um"), 100.0);
     EXPECT_EQ(num(truth, "tilt_y_rad"), 2e-5);
-    // sign -1: q = -(100 - -50) 1e-6 m.
-    EXPECT_EQ(num(truth.at("q_m").get_array()[0]), -(100.0 - -50.0) * 1e-6);
+    // sign -1: q = -(100 - -50) um.
+    EXPECT_DOUBLE_EQ(num(truth.at("q_um").get_array()[0]), -(100.0 - -50.0));
     const json::value& scene = truth.at("scene");
-    EXPECT_EQ(num(scene, "pulse_energy_J"), 5e-6);
+    EXPECT_EQ(num(scene, "pulse_energy_j"), 5e-6);
     EXPECT_EQ(num(scene, "pulse_duration_s"), 5e-9);
-    EXPECT_EQ(num(scene, "sky_radiance_W_per_m2_sr_nm"), 0.05);
+    EXPECT_EQ(num(scene, "sky_radiance_w_per_m2_sr_nm"), 0.05);
     EXPECT_EQ(num(scene, "filter_bandwidth_nm"), 1.0);
     EXPECT_EQ(num(scene, "station_altitude_m"), 1500.0);
     const json::array& layers = scene.at("aerosol").get_array();
@@ -578,42 +580,49 @@ TEST(Simulate, ErrorsNameTheOptionAndLeaveNoFile) {
         {replaced("--seed", "-1"), "--seed"},
         {run({"--sign", "2"}), "--sign"},
         {run({"--sign", "0"}), "--sign"},
-        {run({"--q", "1e-3"}), "--q"},  // the positions set q
-        {run({"--f", "0.001", "--D", "0.0005", "--Do", "0"}), "--positions-um"},  // f/2 = 0.5 mm
-        {run({"--D", "0"}), "--D"},
-        {run({"--fiber-dx", "2"}), "--fiber-dx"},
-        {run({"--profile", "tophat", "--truncation", "2"}), "--truncation"},
-        {run({"--wavelength", "100e-9"}), "--wavelength"},
-        {run({"--pulse-energy", "0"}), "--pulse-energy"},
-        {run({"--pulse-duration", "-1e-9"}), "--pulse-duration"},
-        {run({"--rep-rate", "0"}), "--rep-rate"},
-        {run({"--sample-interval", "1"}), "--sample-interval"},
+        {run({"--q-um", "1000"}), "--q-um"},  // the positions set q
+        {run({"--focal-length-m", "0.001", "--mirror-diameter-m", "0.0005",
+              "--obstruction-diameter-m", "0"}),
+         "--positions-um"},  // f/2 = 0.5 mm
+        {run({"--mirror-diameter-m", "0"}), "--mirror-diameter-m"},
+        {run({"--fiber-dx-um", "2e6"}), "--fiber-dx-um"},
+        {run({"--profile", "top-hat", "--truncation", "2"}), "--truncation"},
+        {run({"--wavelength-nm", "100"}), "--wavelength-nm"},
+        {run({"--wavelength", "532e-9"}), "--wavelength"},  // the names without a unit are gone
+        {run({"--detector", "pc"}), "--detector"},
+        {run({"--aerosol", "bl:0:1500:200:1e-4:50"}), "--aerosol"},
+        {run({"--pulse-energy-j", "0"}), "--pulse-energy-j"},
+        {run({"--pulse-duration-s", "-1e-9"}), "--pulse-duration-s"},
+        {run({"--repetition-rate-hz", "0"}), "--repetition-rate-hz"},
+        {run({"--sample-interval-s", "1"}), "--sample-interval-s"},
         {run({"--bins", "8"}), "--bins"},
-        {run({"--bins", "65536", "--sample-interval", "1e-5"}), "--bins"},  // beyond 80 km
+        {run({"--bins", "65536", "--sample-interval-s", "1e-5"}), "--bins"},  // beyond 80 km
         {run({"--detector", "apd"}), "--detector"},
         {run({"--efficiency", "2"}), "--efficiency"},
-        {run({"--dead-time", "-1e-9"}), "--dead-time"},
-        {run({"--dark-rate", "-1"}), "--dark-rate"},
-        {run({"--detector", "analog", "--dead-time", "1e-9"}), "--dead-time"},
-        {run({"--detector", "analog", "--dark-rate", "10"}), "--dark-rate"},
-        {run({"--analog-gain", "1e-3"}), "--analog-gain"},  // pc: analog settings are mistakes
-        {run({"--analog-noise", "0.1"}), "--analog-noise"},
+        {run({"--dead-time-s", "-1e-9"}), "--dead-time-s"},
+        {run({"--dark-rate-hz", "-1"}), "--dark-rate-hz"},
+        {run({"--detector", "analog", "--dead-time-s", "1e-9"}), "--dead-time-s"},
+        {run({"--detector", "analog", "--dark-rate-hz", "10"}), "--dark-rate-hz"},
+        {run({"--mv-per-photoelectron", "1e-3"}),
+         "--mv-per-photoelectron"},  // pc: analog settings are mistakes
+        {run({"--noise-rms-mv", "0.1"}), "--noise-rms-mv"},
         {run({"--adc-bits", "14"}), "--adc-bits"},
-        {run({"--adc-range", "100"}), "--adc-range"},
-        {run({"--detector", "analog", "--analog-gain", "0"}), "--analog-gain"},
-        {run({"--detector", "analog", "--analog-noise", "-1"}), "--analog-noise"},
+        {run({"--input-range-mv", "100"}), "--input-range-mv"},
+        {run({"--detector", "analog", "--mv-per-photoelectron", "0"}), "--mv-per-photoelectron"},
+        {run({"--detector", "analog", "--noise-rms-mv", "-1"}), "--noise-rms-mv"},
         {run({"--detector", "analog", "--adc-bits", "4"}), "--adc-bits"},
         {run({"--detector", "analog", "--adc-bits", "4294967304"}), "--adc-bits"},  // 2^32 + 8
-        {run({"--detector", "analog", "--adc-range", "0"}), "--adc-range"},
+        {run({"--detector", "analog", "--input-range-mv", "0"}), "--input-range-mv"},
         {run({"--detector", "analog", "--efficiency", "0"}), "--efficiency"},
-        {run({"--sky-radiance", "-1"}), "--sky-radiance"},
-        {run({"--filter-bandwidth", "0"}), "--filter-bandwidth"},
-        {run({"--station-altitude", "9000"}), "--station-altitude"},
-        {run({"--aerosol", "bl:0:1500:200:1e-4"}), "--aerosol"},
+        {run({"--sky-radiance-w-per-m2-sr-nm", "-1"}), "--sky-radiance-w-per-m2-sr-nm"},
+        {run({"--filter-bandwidth-nm", "0"}), "--filter-bandwidth-nm"},
+        {run({"--station-altitude-m", "9000"}), "--station-altitude-m"},
+        {run({"--aerosol", "boundary-layer:0:1500:200:1e-4"}), "--aerosol"},
         {run({"--aerosol", "fog:0:1500:200:1e-4:50"}), "--aerosol"},
-        {run({"--aerosol", "bl:0:1500:200:x:50"}), "--aerosol"},
-        {run({"--aerosol", "bl:100:1500:200:1e-4:50"}), "--aerosol"},  // a bl starts at 0
-        {run({"--aerosol", "bl:0:1500:200:1e-4:50;elevated:3000:2000:10:1e-4:50"}), "--aerosol"},
+        {run({"--aerosol", "boundary-layer:0:1500:200:x:50"}), "--aerosol"},
+        {run({"--aerosol", "boundary-layer:100:1500:200:1e-4:50"}), "--aerosol"},  // base 0
+        {run({"--aerosol", "boundary-layer:0:1500:200:1e-4:50;elevated:3000:2000:10:1e-4:50"}),
+         "--aerosol"},
         {run({"--aerosol", ""}), "--aerosol"},
         {{"simulate", "--true-s0-um", "0", "--positions-um", "0", "--shots", "1", "--seed", "1",
           "--out", temp_path("no-such-dir") + "/profiles.json"},
@@ -645,10 +654,11 @@ TEST(Simulate, AFailedRenameLeavesNothingBehind) {
 // ---------------------------------------------------------------------------------------
 // calibrate
 
-const std::vector<std::string> kCalibrateKeys{"s0_um",    "sigma_um",        "crb_sigma_um", "chi2",
-                                              "dof",      "chi2_dof",        "p_value",      "lateral_score_z",
-                                              "verdict",  "reason",          "fit_bins",     "profiles",
-                                              "targets"};
+// The API's names for the same quantities (chi2_per_dof, position_um, target_q_um, ...).
+const std::vector<std::string> kCalibrateKeys{
+    "s0_um",        "sigma_um", "crb_sigma_um",    "chi2",    "dof",
+    "chi2_per_dof", "p_value",  "lateral_score_z", "verdict", "reason",
+    "fit_bins",     "profiles", "targets"};
 
 // The check the calibration is for: on the reference scene, with s0 = 1234 um and seed 7,
 // the fit is ok, within 4 sigma of the truth, with a sigma within a factor 2 of the
@@ -684,7 +694,7 @@ TEST(Calibrate, RecoversTheFocusOfTheReferenceScene) {
     EXPECT_EQ(num(out, "crb_sigma_um"), fit.crb_sigma_um);
     EXPECT_EQ(num(out, "chi2"), fit.chi2);
     EXPECT_EQ(num(out, "dof"), fit.dof);
-    EXPECT_EQ(num(out, "chi2_dof"), fit.chi2_dof);
+    EXPECT_EQ(num(out, "chi2_per_dof"), fit.chi2_dof);
     EXPECT_EQ(num(out, "p_value"), fit.p_value);
     EXPECT_EQ(num(out, "lateral_score_z"), fit.lateral_score_z);
     EXPECT_EQ(str(out, "verdict"), std::string(lm::to_string(fit.verdict)));
@@ -694,17 +704,18 @@ TEST(Calibrate, RecoversTheFocusOfTheReferenceScene) {
     for (std::size_t k = 0; k < profiles.size(); ++k) {
         SCOPED_TRACE("profile " + std::to_string(k));
         EXPECT_EQ(keys_of(profiles[k]),
-                  (std::vector<std::string>{"stage_position_um", "q_m", "scale", "background",
+                  (std::vector<std::string>{"position_um", "q_um", "scale", "background",
                                             "background_sigma", "saturated_bins"}));
-        EXPECT_EQ(num(profiles[k], "stage_position_um"), kPositions[k]);
-        EXPECT_EQ(num(profiles[k], "q_m"), fit.profiles[k].q_m);
+        EXPECT_EQ(num(profiles[k], "position_um"), kPositions[k]);
+        EXPECT_EQ(num(profiles[k], "q_um"), fit.profiles[k].q_m * 1e6);
         EXPECT_EQ(num(profiles[k], "scale"), fit.profiles[k].scale);
         EXPECT_EQ(num(profiles[k], "background"), fit.profiles[k].background);
         EXPECT_EQ(num(profiles[k], "saturated_bins"),
                   static_cast<double>(fit.profiles[k].saturated_bins));
     }
 
-    // Targets at the printed s0 (the default window and limit; no --q: no given-q target).
+    // Targets at the printed s0 (the default window and limit; no --target-q-um: no given-q
+    // target).
     const json::value& targets = out.at("targets");
     EXPECT_EQ(keys_of(targets),
               (std::vector<std::string>{"infinity", "max-capture", "dynamic-range"}));
@@ -715,13 +726,13 @@ TEST(Calibrate, RecoversTheFocusOfTheReferenceScene) {
         SCOPED_TRACE(name);
         const lm::OperatingPoint p = lm::operating_point(optics, s0, +1, lm::TargetRequest{mode});
         const json::value& t = targets.at(name);
-        EXPECT_EQ(num(t, "q_m"), p.q_m);
-        EXPECT_EQ(num(t, "stage_position_um"), p.stage_position_um);
+        EXPECT_EQ(num(t, "target_q_um"), p.q_m * 1e6);
+        EXPECT_EQ(num(t, "target_position_um"), p.stage_position_um);
         ASSERT_TRUE(p.full_capture_m.has_value());
         EXPECT_EQ(num(t, "full_capture_m"), *p.full_capture_m);
         if (mode == lm::TargetMode::max_capture) {
             ASSERT_TRUE(p.paper_q_m.has_value());
-            EXPECT_EQ(num(t, "paper_q_m"), *p.paper_q_m);
+            EXPECT_EQ(num(t, "paper_q_um"), *p.paper_q_m * 1e6);
         }
         if (mode == lm::TargetMode::dynamic_range) {
             ASSERT_TRUE(p.dynamic_range.has_value());
@@ -746,12 +757,81 @@ TEST(Calibrate, NeverReadsTheTruth) {
 
     // A truth that contradicts everything, read from standard input.
     doc.get_object()["truth"] = json::parse(
-        R"({"s0_um":-99999,"seed":"none","fiber_dx_m":0.5,"scene":null,"q_m":[1,2,3]})");
+        R"({"s0_um":-99999,"seed":"none","fiber_dx_um":5e5,"scene":null,"q_um":[1,2,3]})");
     const std::string altered = temp_path("truth-altered.json");
     write_text(altered, json::serialize(doc));
     const ToolRun changed = run_tool({"calibrate", "--profiles", "-"}, altered);
     ASSERT_EQ(changed.status, 0) << changed.err;
     EXPECT_EQ(changed.out, original.out);
+}
+
+// A profiles file as the previous release wrote it (version 1: the paper's symbols as
+// keys, "tophat", "photon_counting", mV in the analog keys, stage_position_um) still
+// calibrates, to the same numbers as its version-2 twin.
+TEST(Calibrate, ReadsVersion1Files) {
+    struct Variant {
+        std::string name;
+        std::vector<std::string> options;
+    };
+    for (const Variant& variant :
+         {Variant{"photon-counting", {}},
+          Variant{"analog", {"--detector", "analog", "--mv-per-photoelectron", "5e-3"}},
+          Variant{"top-hat", {"--profile", "top-hat"}}}) {
+        SCOPED_TRACE(variant.name);
+        const bool analog = variant.name == "analog";
+        const std::string path = simulate(with(kSmallRun, variant.options), "v2-" + variant.name);
+        const ToolRun current = calibrate(path);
+        ASSERT_EQ(current.status, 0) << current.err;
+
+        json::value doc = parse(slurp(path));
+        auto& top = doc.get_object();
+        top["version"] = 1;
+        auto& in = top["instrument"].get_object();
+        const auto rename = [](json::object& o, std::string_view from, std::string_view to) {
+            ASSERT_TRUE(o.contains(from)) << from;
+            o[to] = o[from];
+            o.erase(from);
+        };
+        rename(in, "mirror_diameter_m", "D_m");
+        rename(in, "focal_length_m", "f_m");
+        rename(in, "obstruction_diameter_m", "Do_m");
+        rename(in, "core_diameter_m", "df_m");
+        rename(in, "numerical_aperture", "na");
+        rename(in, "beam_diameter_m", "Dt_m");
+        rename(in, "beam_divergence_rad", "theta_rad");
+        if (variant.name == "top-hat") {
+            EXPECT_EQ(str(in, "profile"), "top-hat");
+            in["profile"] = "tophat";
+        }
+        in["wavelength_m"] = num(in, "wavelength_nm") * 1e-9;
+        in.erase("wavelength_nm");
+        auto& det = in["detector"].get_object();
+        if (analog) {
+            rename(det, "mv_per_photoelectron", "mV_per_photoelectron");
+            rename(det, "noise_rms_mv", "noise_rms_mV");
+            rename(det, "offset_mv", "offset_mV");
+            rename(det, "input_range_mv", "input_range_mV");
+        } else {
+            det["kind"] = "photon_counting";
+        }
+        for (auto& p : top["profiles"].get_array()) {
+            rename(p.get_object(), "position_um", "stage_position_um");
+            if (!analog) p.get_object()["kind"] = "photon_counting";
+        }
+        const std::string v1 = temp_path("v1-" + variant.name);
+        write_text(v1, json::serialize(doc));
+        const ToolRun old = calibrate(v1);
+        ASSERT_EQ(old.status, 0) << old.err;
+        EXPECT_EQ(old.out, current.out);
+
+        // A version-1 file with a version-2 name is missing its version-1 key.
+        in["mirror_diameter_m"] = in["D_m"];
+        in.erase("D_m");
+        write_text(v1, json::serialize(doc));
+        const ToolRun mixed = calibrate(v1);
+        EXPECT_EQ(mixed.status, 2);
+        EXPECT_NE(mixed.err.find("instrument.D_m: missing"), std::string::npos) << mixed.err;
+    }
 }
 
 TEST(Calibrate, SignMinusOneRoundTrip) {
@@ -772,19 +852,20 @@ TEST(Calibrate, SignMinusOneRoundTrip) {
     const json::array& profiles = out.at("profiles").get_array();
     ASSERT_EQ(profiles.size(), 4u);
     for (std::size_t k = 0; k < 4; ++k) {
-        EXPECT_EQ(num(profiles[k], "q_m"), -1.0 * (positions[k] - s0) * 1e-6) << k;
+        EXPECT_DOUBLE_EQ(num(profiles[k], "q_um"), -1.0 * (positions[k] - s0)) << k;
     }
-    // The operating points move the stage the other way too: s = s0 - q 1e6.
+    // The operating points move the stage the other way too: s = s0 - q (in um).
     const json::value& mc = out.at("targets").at("max-capture");
-    EXPECT_GT(num(mc, "q_m"), 0.0);
-    EXPECT_EQ(num(mc, "stage_position_um"), s0 + -1.0 * num(mc, "q_m") * 1e6);
+    EXPECT_GT(num(mc, "target_q_um"), 0.0);
+    EXPECT_DOUBLE_EQ(num(mc, "target_position_um"), s0 + -1.0 * num(mc, "target_q_um"));
 }
 
 TEST(Calibrate, AnalogDetectorRoundTrip) {
     // A PMT gain of 5e-3 mV per photoelectron puts the near-field signal well above the
     // ADC's steps and below its full scale.
-    const std::string path = simulate(
-        with(kReferenceRun, {"--detector", "analog", "--analog-gain", "5e-3"}), "analog.json");
+    const std::string path =
+        simulate(with(kReferenceRun, {"--detector", "analog", "--mv-per-photoelectron", "5e-3"}),
+                 "analog.json");
     const json::value doc = parse(slurp(path));
     EXPECT_EQ(str(doc.at("instrument").at("detector"), "kind"), "analog");
     EXPECT_EQ(str(doc.at("profiles").get_array()[0], "kind"), "analog");
@@ -810,7 +891,7 @@ TEST(Calibrate, AnalogDetectorRoundTrip) {
 TEST(Calibrate, ATargetWithoutASolutionIsReportedNotFatal) {
     const std::string path = simulate(kSmallRun, "targets.json");
     // No q meets a dynamic range of 1.0001 over 100 m .. 5 km; |q| = 0.6 m is beyond f/2.
-    const std::vector<std::string> more{"--max-dynamic-range", "1.0001", "--q", "0.6"};
+    const std::vector<std::string> more{"--max-dynamic-range", "1.0001", "--target-q-um", "600000"};
     const ToolRun r = calibrate(path, more);
     ASSERT_EQ(r.status, 0) << r.err;
     const json::value out = parse(r.out);
@@ -829,8 +910,10 @@ TEST(Calibrate, ATargetWithoutASolutionIsReportedNotFatal) {
     } catch (const lm::ParameterError& e) {
         EXPECT_EQ(str(targets.at("dynamic-range"), "error"), e.what());
     }
-    EXPECT_NE(str(targets.at("given-q"), "error").find("q_m"), std::string::npos);
-    EXPECT_EQ(num(targets.at("infinity"), "stage_position_um"), s0);
+    // The q the user typed in um is reported in um.
+    EXPECT_EQ(str(targets.at("given-q"), "error"),
+              "target_q_um = 600000 um is out of range: must be |q| < f/2");
+    EXPECT_EQ(num(targets.at("infinity"), "target_position_um"), s0);
 
     // The same as text: aligned "key value" lines.
     const ToolRun text = calibrate(path, with(more, {"--format", "text"}));
@@ -848,11 +931,11 @@ TEST(Calibrate, ATargetWithoutASolutionIsReportedNotFatal) {
     EXPECT_EQ(values["verdict"], str(out, "verdict"));
     EXPECT_EQ(values["reason"], "-");
     EXPECT_NEAR(std::stod(values["s0_um"]), s0, 1e-5 * std::abs(s0) + 1e-9);
-    EXPECT_EQ(values["profiles[1].stage_position_um"], "1734");
-    EXPECT_EQ(values["targets.infinity.q_m"], "0");
+    EXPECT_EQ(values["profiles[1].position_um"], "1734");
+    EXPECT_EQ(values["targets.infinity.target_q_um"], "0");
     EXPECT_EQ(values["targets.dynamic-range.error"], str(targets.at("dynamic-range"), "error"));
     EXPECT_EQ(values.count("targets.given-q.error"), 1u);
-    EXPECT_EQ(values.count("targets.max-capture.paper_q_m"), 1u);
+    EXPECT_EQ(values.count("targets.max-capture.paper_q_um"), 1u);
 }
 
 // Each broken file: exit 2, one line naming --profiles, the file and the place.
@@ -881,7 +964,7 @@ TEST(Calibrate, MalformedFilesNameThePlace) {
     {
         // Cut in the middle of the second profile's values: the parser reaches the end.
         const std::string cut =
-            good.substr(0, good.find("\"values\":[", good.find("\"stage_position_um\":1734")) + 40);
+            good.substr(0, good.find("\"values\":[", good.find("\"position_um\":1734")) + 40);
         const auto lines = static_cast<std::size_t>(std::count(cut.begin(), cut.end(), '\n'));
         const std::size_t column = cut.size() - cut.rfind('\n');
         cases.push_back({"truncated", cut,
@@ -914,8 +997,8 @@ TEST(Calibrate, MalformedFilesNameThePlace) {
     cases.push_back({"array", "[1,2]", "document: expected an object, got an array"});
     edited("format", "format: expected \"lidar-focus-profiles\"",
            [](json::value& d) { d.get_object()["format"] = "something-else"; });
-    edited("version", "version: 2 is not supported",
-           [](json::value& d) { d.get_object()["version"] = 2; });
+    edited("version", "version: 3 is not supported (this tool reads versions 1 to 2)",
+           [](json::value& d) { d.get_object()["version"] = 3; });
     edited("no-profiles", "profiles: missing",
            [](json::value& d) { d.get_object().erase("profiles"); });
     edited("no-instrument", "instrument: missing",
@@ -932,20 +1015,27 @@ TEST(Calibrate, MalformedFilesNameThePlace) {
            [&](json::value& d) { profile(d, 0)["shots"] = 2.5; });
     edited("shots-zero", "profiles[1].shots: 0 is out of range",
            [&](json::value& d) { profile(d, 1)["shots"] = 0; });
-    edited("no-position", "profiles[1].stage_position_um: missing",
-           [&](json::value& d) { profile(d, 1).erase("stage_position_um"); });
+    edited("no-position", "profiles[1].position_um: missing",
+           [&](json::value& d) { profile(d, 1).erase("position_um"); });
     edited("kind", "profiles[0].kind: \"analog\" differs from the instrument's detector",
            [&](json::value& d) { profile(d, 0)["kind"] = "analog"; });
     edited("sign", "instrument.sign: expected +1 or -1",
            [](json::value& d) { d.at("instrument").get_object()["sign"] = 2; });
-    edited("mirror", "instrument.D_m: D = -1 is out of range",
-           [](json::value& d) { d.at("instrument").get_object()["D_m"] = -1; });
-    edited("mirror-type", "instrument.D_m: expected a number, got null",
-           [](json::value& d) { d.at("instrument").get_object()["D_m"] = nullptr; });
-    edited("beam-profile", "instrument.profile: expected \"gaussian\" or \"tophat\"",
+    edited("mirror", "instrument.mirror_diameter_m: D = -1 is out of range",
+           [](json::value& d) { d.at("instrument").get_object()["mirror_diameter_m"] = -1; });
+    edited("mirror-type", "instrument.mirror_diameter_m: expected a number, got null",
+           [](json::value& d) { d.at("instrument").get_object()["mirror_diameter_m"] = nullptr; });
+    edited("beam-profile", "instrument.profile: expected \"gaussian\" or \"top-hat\"",
            [](json::value& d) { d.at("instrument").get_object()["profile"] = "flat"; });
-    edited("detector-kind", "instrument.detector.kind: expected \"photon_counting\" or \"analog\"",
+    edited("beam-profile-v1", "instrument.profile: expected \"gaussian\" or \"top-hat\"",
+           [](json::value& d) { d.at("instrument").get_object()["profile"] = "tophat"; });
+    edited("detector-kind", "instrument.detector.kind: expected \"photon-counting\" or \"analog\"",
            [](json::value& d) { d.at("instrument").at("detector").get_object()["kind"] = "pmt"; });
+    edited("old-name", "instrument.mirror_diameter_m: missing", [](json::value& d) {
+        auto& in = d.at("instrument").get_object();
+        in["D_m"] = in["mirror_diameter_m"];
+        in.erase("mirror_diameter_m");
+    });
     edited(
         "detector-value", "instrument.detector: detector.dead_time_s = 1 is out of range",
         [](json::value& d) { d.at("instrument").at("detector").get_object()["dead_time_s"] = 1; });
@@ -957,7 +1047,7 @@ TEST(Calibrate, MalformedFilesNameThePlace) {
     edited("one-profile", "at least two profiles",
            [](json::value& d) { d.at("profiles").get_array().pop_back(); });
     edited("same-position", "two distinct stage positions",
-           [&](json::value& d) { profile(d, 1)["stage_position_um"] = 734; });
+           [&](json::value& d) { profile(d, 1)["position_um"] = 734; });
 
     for (const Case& c : cases) {
         SCOPED_TRACE(c.name);
@@ -982,9 +1072,10 @@ TEST(Calibrate, ErrorsNameTheOption) {
         {{"calibrate", "--profiles", temp_path("does-not-exist.json")}, "--profiles"},
         {{"calibrate", "--profiles", ::testing::TempDir()}, "--profiles"},  // a directory
         {{"calibrate", "--profiles", path, "--format", "csv"}, "--format"},
-        {{"calibrate", "--profiles", path, "--q", "x"}, "--q"},
-        {{"calibrate", "--profiles", path, "--window-min", "0"}, "--window-min"},
-        {{"calibrate", "--profiles", path, "--window-max", "50"}, "--window-max"},
+        {{"calibrate", "--profiles", path, "--target-q-um", "x"}, "--target-q-um"},
+        {{"calibrate", "--profiles", path, "--q", "1e-3"}, "--q"},  // gone: --target-q-um
+        {{"calibrate", "--profiles", path, "--window-min-m", "0"}, "--window-min-m"},
+        {{"calibrate", "--profiles", path, "--window-max-m", "50"}, "--window-max-m"},
         {{"calibrate", "--profiles", path, "--max-dynamic-range", "1"}, "--max-dynamic-range"},
         {{"calibrate", "--profiles", path, "--truth"}, "--truth"},
     });
@@ -994,19 +1085,19 @@ TEST(Calibrate, ErrorsNameTheOption) {
 // plan
 
 TEST(Plan, PrintsTheLibrarysDesign) {
-    const std::vector<std::string> args{"plan",  "--budget-shots",  "160000", "--s0-guess-um",
-                                        "1000",  "--max-positions", "3",      "--q-step",
-                                        "0.5e-3"};
+    const std::vector<std::string> args{"plan", "--budget-shots",  "160000", "--s0-guess-um",
+                                        "1000", "--max-positions", "3",      "--q-step-um",
+                                        "500"};
     const ToolRun r = run_tool(args);
     ASSERT_EQ(r.status, 0) << r.err;
     EXPECT_EQ(r.err, "");
     const json::value out = parse(r.out);
     EXPECT_EQ(keys_of(out),
-              (std::vector<std::string>{"positions_um", "shots", "q_m", "expected_sigma_um",
+              (std::vector<std::string>{"positions_um", "shots", "q_um", "expected_sigma_um",
                                         "instrument_time_s", "sigma_by_positions_um"}));
     const json::array& positions = out.at("positions_um").get_array();
     const json::array& shots = out.at("shots").get_array();
-    const json::array& q = out.at("q_m").get_array();
+    const json::array& q = out.at("q_um").get_array();
     EXPECT_GE(positions.size(), 2u);
     EXPECT_LE(positions.size(), 3u);
     ASSERT_EQ(shots.size(), positions.size());
@@ -1014,7 +1105,7 @@ TEST(Plan, PrintsTheLibrarysDesign) {
     double total = 0.0;
     for (std::size_t i = 0; i < positions.size(); ++i) {
         total += num(shots[i]);
-        EXPECT_NEAR(num(positions[i]), 1000.0 + num(q[i]) * 1e6, 1e-6);
+        EXPECT_NEAR(num(positions[i]), 1000.0 + num(q[i]), 1e-6);
     }
     EXPECT_LE(total, 160000.0);
     EXPECT_GT(num(out, "expected_sigma_um"), 0.0);
@@ -1029,7 +1120,7 @@ TEST(Plan, PrintsTheLibrarysDesign) {
     for (std::size_t i = 0; i < positions.size(); ++i) {
         EXPECT_EQ(num(positions[i]), plan.positions_um[i]);
         EXPECT_EQ(num(shots[i]), static_cast<double>(plan.shots[i]));
-        EXPECT_EQ(num(q[i]), plan.q_m[i]);
+        EXPECT_EQ(num(q[i]), plan.q_m[i] * 1e6);
     }
     EXPECT_EQ(num(out, "expected_sigma_um"), plan.expected_sigma_um);
     EXPECT_EQ(num(out.at("sigma_by_positions_um"), "2"), plan.sigma_by_positions_um[0]);
@@ -1054,31 +1145,48 @@ TEST(Plan, ErrorsNameTheOption) {
         {with(ok, {"--max-positions", "11"}), "--max-positions"},
         {with(ok, {"--sign", "0"}), "--sign"},
         {with(ok, {"--s0-guess-um", "nan"}), "--s0-guess-um"},
-        {with(ok, {"--q-min", "-0.6"}), "--q-min"},
-        {with(ok, {"--q-max", "-3e-3"}), "--q-max"},
-        {with(ok, {"--q-step", "0"}), "--q-step"},
+        {with(ok, {"--q-min-um", "-600000"}), "--q-min-um"},
+        {with(ok, {"--q-max-um", "-3000"}), "--q-max-um"},
+        {with(ok, {"--q-step-um", "0"}), "--q-step-um"},
+        {with(ok, {"--q-min", "-2e-3"}), "--q-min"},  // the names without a unit are gone
         {with(ok, {"--min-shots", "0"}), "--min-shots"},
         {with(ok, {"--format", "csv"}), "--format"},
-        {with(ok, {"--fiber-dx", "1e-4"}), "--fiber-dx"},  // the design assumes a coaxial receiver
+        {with(ok, {"--fiber-dx-um", "100"}),
+         "--fiber-dx-um"},  // the design assumes a coaxial receiver
         {with(ok, {"--shots", "10"}), "--shots"},
         {with(ok, {"--bins", "8"}), "--bins"},
-        {with(ok, {"--detector", "pc", "--adc-bits", "12"}), "--adc-bits"},
+        {with(ok, {"--detector", "photon-counting", "--adc-bits", "12"}), "--adc-bits"},
     });
 }
 
 // ---------------------------------------------------------------------------------------
 // Help
 
-const std::vector<std::string> kOpticsOptions{"--D",  "--f",  "--Do",      "--Dt",        "--theta",
-                                              "--df", "--na", "--profile", "--truncation"};
-const std::vector<std::string> kMisalignmentOptions{"--fiber-dx", "--fiber-dy", "--tilt-x",
-                                                    "--tilt-y",   "--offset-x", "--offset-y"};
-const std::vector<std::string> kSignalOptions{
-    "--wavelength",       "--pulse-energy", "--pulse-duration", "--rep-rate",
-    "--sample-interval",  "--bins",         "--detector",       "--efficiency",
-    "--dead-time",        "--dark-rate",    "--analog-gain",    "--analog-noise",
-    "--adc-bits",         "--adc-range",    "--sky-radiance",   "--filter-bandwidth",
-    "--station-altitude", "--aerosol"};
+const std::vector<std::string> kOpticsOptions{
+    "--mirror-diameter-m",   "--focal-length-m",  "--obstruction-diameter-m", "--beam-diameter-m",
+    "--beam-divergence-rad", "--core-diameter-m", "--numerical-aperture",     "--profile",
+    "--truncation"};
+const std::vector<std::string> kMisalignmentOptions{"--fiber-dx-um", "--fiber-dy-um",
+                                                    "--tilt-x-rad",  "--tilt-y-rad",
+                                                    "--offset-x-um", "--offset-y-um"};
+const std::vector<std::string> kSignalOptions{"--wavelength-nm",
+                                              "--pulse-energy-j",
+                                              "--pulse-duration-s",
+                                              "--repetition-rate-hz",
+                                              "--sample-interval-s",
+                                              "--bins",
+                                              "--detector",
+                                              "--efficiency",
+                                              "--dead-time-s",
+                                              "--dark-rate-hz",
+                                              "--mv-per-photoelectron",
+                                              "--noise-rms-mv",
+                                              "--adc-bits",
+                                              "--input-range-mv",
+                                              "--sky-radiance-w-per-m2-sr-nm",
+                                              "--filter-bandwidth-nm",
+                                              "--station-altitude-m",
+                                              "--aerosol"};
 
 std::vector<std::string> joined(std::initializer_list<std::vector<std::string>> parts) {
     std::vector<std::string> all;
@@ -1094,12 +1202,13 @@ TEST(Help, EveryFocusCommandListsEveryOption) {
                              {"--true-s0-um", "--positions-um", "--shots", "--seed", "--sign",
                               "--out", "--help"}})},
         {"calibrate",
-         {"--profiles", "--format", "--q", "--window-min", "--window-max", "--max-dynamic-range",
-          "--help"}},
-        {"plan", joined({kOpticsOptions,
-                         kSignalOptions,
-                         {"--budget-shots", "--s0-guess-um", "--sign", "--max-positions", "--q-min",
-                          "--q-max", "--q-step", "--min-shots", "--format", "--help"}})},
+         {"--profiles", "--format", "--target-q-um", "--window-min-m", "--window-max-m",
+          "--max-dynamic-range", "--help"}},
+        {"plan",
+         joined({kOpticsOptions,
+                 kSignalOptions,
+                 {"--budget-shots", "--s0-guess-um", "--sign", "--max-positions", "--q-min-um",
+                  "--q-max-um", "--q-step-um", "--min-shots", "--format", "--help"}})},
     };
     const ToolRun all = run_tool({"--help"});
     ASSERT_EQ(all.status, 0);
@@ -1125,22 +1234,24 @@ TEST(Help, EveryFocusCommandListsEveryOption) {
     const auto entry = [&](const std::string& option) {
         return help_entry(sim.out, option).value_or("");
     };
-    EXPECT_NE(entry("--wavelength").find("m (also the atmosphere's) (default 532e-9)"),
+    EXPECT_NE(entry("--wavelength-nm").find("nm (also the atmosphere's) (default 532)"),
               std::string::npos)
-        << entry("--wavelength");
-    EXPECT_NE(entry("--pulse-energy").find("J (default 2e-6)"), std::string::npos);
-    EXPECT_NE(entry("--rep-rate").find("Hz (default 4000)"), std::string::npos);
-    EXPECT_NE(entry("--sky-radiance").find("W/(m2 sr nm)"), std::string::npos);
-    EXPECT_NE(entry("--filter-bandwidth").find("nm (default 0.5)"), std::string::npos);
-    EXPECT_NE(entry("--efficiency").find("5e-4 with pc, 0.1 with analog"), std::string::npos);
+        << entry("--wavelength-nm");
+    EXPECT_NE(entry("--pulse-energy-j").find("J (default 2e-6)"), std::string::npos);
+    EXPECT_NE(entry("--repetition-rate-hz").find("Hz (default 4000)"), std::string::npos);
+    EXPECT_NE(entry("--sky-radiance-w-per-m2-sr-nm").find("W/(m2 sr nm)"), std::string::npos);
+    EXPECT_NE(entry("--filter-bandwidth-nm").find("nm (default 0.5)"), std::string::npos);
+    EXPECT_NE(entry("--efficiency").find("5e-4 with photon-counting, 0.1 with analog"),
+              std::string::npos);
+    EXPECT_NE(entry("--fiber-dx-um").find("um (default 0)"), std::string::npos);
     EXPECT_NE(entry("--true-s0-um").find("um (required)"), std::string::npos);
     EXPECT_NE(entry("--seed").find("N + k"), std::string::npos);
     const ToolRun cal = run_tool({"calibrate", "--help"});
     EXPECT_NE(cal.out.find("never \"truth\""), std::string::npos);
 
-    // efficiency keeps --q and gains none of the signal options.
+    // efficiency keeps --q-um and gains none of the signal options.
     const ToolRun eff = run_tool({"efficiency", "--help"});
-    EXPECT_TRUE(help_entry(eff.out, "--q").has_value());
+    EXPECT_TRUE(help_entry(eff.out, "--q-um").has_value());
     for (const auto& option : kSignalOptions) {
         EXPECT_FALSE(help_entry(eff.out, option).has_value()) << option;
     }

@@ -9,6 +9,7 @@
 #include "commands.hpp"
 #include "lidar/model/focus.hpp"
 #include "lidar/model/parameters.hpp"
+#include "scene_options.hpp"
 
 namespace lidar::cli {
 namespace {
@@ -97,9 +98,10 @@ void print_help(std::FILE* out) {
         "lidar-model: the capture-efficiency model of a fiber-coupled lidar receiver\n"
         "(Jenness, Lysak, Philbrick, Appl. Opt. 36, 1997), and the focus calibration built on\n"
         "it: simulated range-binned profiles, the fit of the infinity focus, the design of a\n"
-        "focus scan. SI units throughout (metres, radians, seconds, joules, hertz) except\n"
-        "stage positions, in micrometres (options ending in -um); efficiencies and A_n are\n"
-        "dimensionless.\n\n"
+        "focus scan. Every option and output key names its unit (-m, -um, -nm, -rad, -s, -hz,\n"
+        "-j, -mv; docs/GLOSSARY.md), as the configuration and the API do: q, lateral offsets\n"
+        "and stage positions in micrometres, the wavelength in nanometres, the rest in SI\n"
+        "units; efficiencies, A_n and counts are dimensionless.\n\n"
         "Usage:\n",
         out);
     for (const Command* c : commands()) print_synopsis("  lidar-model ", *c, out);
@@ -117,21 +119,27 @@ void print_help(std::FILE* out) {
 // The option that set a model parameter: the model names parameters by the paper's symbols
 // (ParameterError::parameter()), the command line by shorter spellings.
 std::string option_for(std::string_view parameter, const Command& command) {
-    static constexpr std::array<std::pair<std::string_view, std::string_view>, 14> kSpelling{{
-        {"D", "--D"},
-        {"f", "--f"},
-        {"D_o", "--Do"},
-        {"D_t", "--Dt"},
-        {"theta", "--theta"},
-        {"d_f", "--df"},
-        {"A_n", "--na"},
-        {"z", "--z"},
+    static constexpr std::array<std::pair<std::string_view, std::string_view>, 20> kSpelling{{
+        {"D", "--mirror-diameter-m"},
+        {"f", "--focal-length-m"},
+        {"D_o", "--obstruction-diameter-m"},
+        {"D_t", "--beam-diameter-m"},
+        {"theta", "--beam-divergence-rad"},
+        {"d_f", "--core-diameter-m"},
+        {"A_n", "--numerical-aperture"},
+        {"z", "--z-m"},
         {"tolerance", "--tol"},
-        {"q", "--q"},
+        {"q", "--q-um"},
+        {"fiber_dx", "--fiber-dx-um"},
+        {"fiber_dy", "--fiber-dy-um"},
+        {"tilt_x", "--tilt-x-rad"},
+        {"tilt_y", "--tilt-y-rad"},
+        {"offset_x", "--offset-x-um"},
+        {"offset_y", "--offset-y-um"},
         {"beam_points*mirror_points", "--mirror-points"},  // the ray-count limit
-        {"plan.q_min_m", "--q-min"},
-        {"plan.q_max_m", "--q-max"},
-        {"plan.q_step_m", "--q-step"},
+        {"plan.q_min_m", "--q-min-um"},
+        {"plan.q_max_m", "--q-max-um"},
+        {"plan.q_step_m", "--q-step-um"},
     }};
     const auto declared = [&](std::string_view option) {
         return std::any_of(command.options.begin(), command.options.end(),
@@ -211,7 +219,12 @@ int run(std::span<const std::string_view> args, std::FILE* out, std::FILE* err) 
     } catch (const model::ParameterError& e) {
         const std::string subject =
             command != nullptr ? option_for(e.parameter(), *command) : e.parameter();
-        print_error(err, subject, e.what());
+        // An option in another unit than the model's (um, nm) gets the message in its unit.
+        const ScaledParameter* scaled = scaled_parameter(e.parameter());
+        print_error(err, subject,
+                    scaled != nullptr && scaled->option == subject
+                        ? message_in_unit(e, e.parameter(), scaled->scale, scaled->unit)
+                        : std::string(e.what()));
         return kExitUsage;
     } catch (const model::FocusInputError& e) {
         // The commands check their input up front; this names the command, not an option.

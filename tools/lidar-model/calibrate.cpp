@@ -13,6 +13,7 @@
 #include "lidar/model/plan.hpp"
 #include "profiles_file.hpp"
 #include "records.hpp"
+#include "scene_options.hpp"
 
 namespace lidar::cli {
 namespace {
@@ -24,10 +25,11 @@ constexpr std::array kOptions{
                "output format: one JSON object (full precision), or aligned key value lines "
                "rounded to 6 digits",
                "json"},
-    OptionSpec{"--q", "M", "also the stage position for this fiber offset q, m", ""},
-    OptionSpec{"--window-min", "M", "dynamic-range target: lowest altitude of the window, m",
+    OptionSpec{"--target-q-um", "UM",
+               "also the given-q target: the stage position for this fiber offset q, um", ""},
+    OptionSpec{"--window-min-m", "M", "dynamic-range target: lowest altitude of the window, m",
                "100"},
-    OptionSpec{"--window-max", "M", "dynamic-range target: highest altitude of the window, m",
+    OptionSpec{"--window-max-m", "M", "dynamic-range target: highest altitude of the window, m",
                "5000"},
     OptionSpec{"--max-dynamic-range", "X",
                "dynamic-range target: largest max S / min S over the window, S = eta (1000 m / "
@@ -42,14 +44,15 @@ constexpr std::string_view kDescription =
     "\"profiles\" (never \"truth\"), then gives the operating point of each target: infinity\n"
     "(q = 0), max-capture (the exact maximum-capture q, Eq. 21 beside it), dynamic-range (the\n"
     "largest q up to max-capture whose signal dynamic range over the window stays within\n"
-    "the limit) and, with --q, that q; stage position s = s0 + sign q 1e6 um. A target\n"
-    "without a solution is reported with the reason instead of its values.\n"
-    "JSON keys: s0_um, sigma_um (1 sigma), crb_sigma_um, chi2, dof, chi2_dof, p_value,\n"
-    "lateral_score_z (score test against a lateral misalignment, N(0, 1) when aligned),\n"
-    "verdict (ok, saturated, not_constrained, too_noisy, model_mismatch: use s0 only when\n"
-    "ok), reason (null when ok), fit_bins, profiles [{stage_position_um, q_m, scale,\n"
-    "background, background_sigma, saturated_bins}], targets {NAME: {q_m,\n"
-    "stage_position_um, full_capture_m, and paper_q_m or dynamic_range} or {error}}.";
+    "the limit) and, with --target-q-um, given-q (that q); stage position s = s0 + sign q\n"
+    "(q in um). A target without a solution is reported with the reason instead of its\n"
+    "values. JSON keys (the API's names, docs/GLOSSARY.md): s0_um, sigma_um (1 sigma),\n"
+    "crb_sigma_um, chi2, dof, chi2_per_dof, p_value, lateral_score_z (score test against a\n"
+    "lateral misalignment, N(0, 1) when aligned), verdict (ok, saturated, not_constrained,\n"
+    "too_noisy, model_mismatch: use s0 only when ok), reason (null when ok), fit_bins,\n"
+    "profiles [{position_um, q_um, scale, background, background_sigma, saturated_bins}],\n"
+    "targets {NAME: {target_q_um, target_position_um, full_capture_m, and paper_q_um or\n"
+    "dynamic_range} or {error}}.";
 
 struct Target {
     std::string_view name;
@@ -72,7 +75,10 @@ std::vector<Target> targets_of(const model::FocusInstrument& instrument, double 
         try {
             t.point = model::operating_point(instrument.optics, s0_um, instrument.sign, t.request);
         } catch (const model::ParameterError& e) {
-            t.error = e.what();
+            // The given q was typed in um: say it in um.
+            const ScaledParameter* p = scaled_parameter(e.parameter());
+            t.error =
+                p != nullptr ? message_in_unit(e, "target_q_um", p->scale, p->unit) : e.what();
         } catch (const model::FocusInputError& e) {
             t.error = e.what();
         }
@@ -83,6 +89,10 @@ std::vector<Target> targets_of(const model::FocusInstrument& instrument, double 
 
 Cell optional_cell(const std::optional<double>& v) {
     return v ? Cell{*v} : Cell{};
+}
+
+std::optional<double> in_um(const std::optional<double>& q_m) {
+    return q_m ? std::optional<double>(*q_m * kUmPerM) : std::nullopt;
 }
 
 Cell reason_cell(const model::FocusFit& fit) {
@@ -97,7 +107,7 @@ void write_json(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
         .field("crb_sigma_um", fit.crb_sigma_um)
         .field("chi2", fit.chi2)
         .field("dof", fit.dof)
-        .field("chi2_dof", fit.chi2_dof)
+        .field("chi2_per_dof", fit.chi2_dof)
         .field("p_value", fit.p_value)
         .field("lateral_score_z", fit.lateral_score_z)
         .field("verdict", model::to_string(fit.verdict))
@@ -106,8 +116,8 @@ void write_json(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
     json.key("profiles").begin_array();
     for (const model::FocusProfileFit& p : fit.profiles) {
         json.begin_object()
-            .field("stage_position_um", p.stage_position_um)
-            .field("q_m", p.q_m)
+            .field("position_um", p.stage_position_um)
+            .field("q_um", p.q_m * kUmPerM)
             .field("scale", p.scale)
             .field("background", p.background)
             .field("background_sigma", p.background_sigma)
@@ -121,11 +131,11 @@ void write_json(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
         if (!t.point) {
             json.field("error", std::string_view(t.error));
         } else {
-            json.field("q_m", t.point->q_m)
-                .field("stage_position_um", t.point->stage_position_um)
+            json.field("target_q_um", t.point->q_m * kUmPerM)
+                .field("target_position_um", t.point->stage_position_um)
                 .field("full_capture_m", optional_cell(t.point->full_capture_m));
             if (t.request.mode == model::TargetMode::max_capture) {
-                json.field("paper_q_m", optional_cell(t.point->paper_q_m));
+                json.field("paper_q_um", optional_cell(in_um(t.point->paper_q_m)));
             }
             if (t.request.mode == model::TargetMode::dynamic_range) {
                 json.field("dynamic_range", optional_cell(t.point->dynamic_range));
@@ -149,7 +159,7 @@ void write_text(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
         {"crb_sigma_um", rounded(fit.crb_sigma_um)},
         {"chi2", rounded(fit.chi2)},
         {"dof", rounded(fit.dof)},
-        {"chi2_dof", rounded(fit.chi2_dof)},
+        {"chi2_per_dof", rounded(fit.chi2_dof)},
         {"p_value", rounded(fit.p_value)},
         {"lateral_score_z", rounded(fit.lateral_score_z)},
         {"verdict", std::string(model::to_string(fit.verdict))},
@@ -159,8 +169,8 @@ void write_text(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
     for (std::size_t k = 0; k < fit.profiles.size(); ++k) {
         const model::FocusProfileFit& p = fit.profiles[k];
         const std::string prefix = "profiles[" + std::to_string(k) + "].";
-        lines.insert(lines.end(), {{prefix + "stage_position_um", rounded(p.stage_position_um)},
-                                   {prefix + "q_m", rounded(p.q_m)},
+        lines.insert(lines.end(), {{prefix + "position_um", rounded(p.stage_position_um)},
+                                   {prefix + "q_um", rounded(p.q_m * kUmPerM)},
                                    {prefix + "scale", rounded(p.scale)},
                                    {prefix + "background", rounded(p.background)},
                                    {prefix + "background_sigma", rounded(p.background_sigma)},
@@ -173,11 +183,11 @@ void write_text(std::FILE* out, const model::FocusFit& fit, const std::vector<Ta
             continue;
         }
         lines.insert(lines.end(),
-                     {{prefix + "q_m", rounded(t.point->q_m)},
-                      {prefix + "stage_position_um", rounded(t.point->stage_position_um)},
+                     {{prefix + "target_q_um", rounded(t.point->q_m * kUmPerM)},
+                      {prefix + "target_position_um", rounded(t.point->stage_position_um)},
                       {prefix + "full_capture_m", text_of(t.point->full_capture_m)}});
         if (t.request.mode == model::TargetMode::max_capture) {
-            lines.emplace_back(prefix + "paper_q_m", text_of(t.point->paper_q_m));
+            lines.emplace_back(prefix + "paper_q_um", text_of(in_um(t.point->paper_q_m)));
         }
         if (t.request.mode == model::TargetMode::dynamic_range) {
             lines.emplace_back(prefix + "dynamic_range", text_of(t.point->dynamic_range));
@@ -192,14 +202,14 @@ void run(const ParsedOptions& options, std::FILE* out) {
     // The targets' options are checked before the file is read; whether they suit the
     // receiver (a window above f, |q| < f/2) is the operating point's business.
     model::TargetRequest request;
-    const bool with_q = options.given("--q");
-    if (with_q) request.q_m = options.number("--q");
-    request.window_min_m = options.number("--window-min");
-    request.window_max_m = options.number("--window-max");
+    const bool with_q = options.given("--target-q-um");
+    if (with_q) request.q_m = options.number("--target-q-um") / kUmPerM;
+    request.window_min_m = options.number("--window-min-m");
+    request.window_max_m = options.number("--window-max-m");
     request.max_dynamic_range = options.number("--max-dynamic-range");
-    if (!(request.window_min_m > 0.0)) throw UsageError("--window-min", "must be > 0 m");
+    if (!(request.window_min_m > 0.0)) throw UsageError("--window-min-m", "must be > 0 m");
     if (!(request.window_max_m > request.window_min_m)) {
-        throw UsageError("--window-max", "must exceed --window-min");
+        throw UsageError("--window-max-m", "must exceed --window-min-m");
     }
     if (!(request.max_dynamic_range > 1.0)) throw UsageError("--max-dynamic-range", "must be > 1");
 
@@ -238,8 +248,9 @@ void run(const ParsedOptions& options, std::FILE* out) {
 
 const Command& calibrate_command() {
     static constexpr Command kCommand{"calibrate",
-                                      "calibrate --profiles FILE [--format json|text] [--q M]\n"
-                                      "[--window-min M --window-max M --max-dynamic-range X]",
+                                      "calibrate --profiles FILE [--format json|text]\n"
+                                      "[--target-q-um UM] [--window-min-m M --window-max-m M\n"
+                                      "--max-dynamic-range X]",
                                       kDescription, kOptions, run};
     return kCommand;
 }

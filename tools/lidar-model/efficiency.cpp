@@ -17,12 +17,12 @@ namespace {
 // The fiber's axial offset: the one optics option that simulate and plan take from the
 // stage positions instead.
 constexpr std::array kQOption{
-    OptionSpec{"--q", "M", "fiber face offset from the infinity focus, m (> 0: beyond it)",
-               "2.24e-3"},
+    OptionSpec{"--q-um", "UM", "fiber face offset q from the infinity focus, um (> 0: beyond it)",
+               "2240"},
 };
 
 constexpr std::array kMethodOptions{
-    OptionSpec{"--z", "LIST|START:STOP:STEP",
+    OptionSpec{"--z-m", "LIST|START:STOP:STEP",
                "altitudes, m: Z1,Z2,... or a grid START + i*STEP up to STOP (included when on "
                "the grid; the default is 4096 bins of 3.75 m)",
                "3.75:15360:3.75"},
@@ -48,7 +48,7 @@ constexpr auto kOptions = join_options(kOpticsOptions, kQOption, kMisalignmentOp
 
 constexpr std::string_view kDescription =
     "Capture efficiency eta(z) of one scene and the relative signal strength\n"
-    "signal = eta * (1000 m / z)^2, one row per altitude: columns z, eta, signal, plus\n"
+    "signal = eta * (1000 m / z)^2, one row per altitude: columns z_m, eta, signal, plus\n"
     "stderr (1-sigma statistical error of eta) for --method mc; --details adds more.\n"
     "The defaults are the scene of the paper's Fig. 6. Numbers are written in full\n"
     "(shortest form that reads back to the same double).";
@@ -77,14 +77,14 @@ Method method_of(const ParsedOptions& options) {
     return method;
 }
 
-// The optics options with --q; parsed in the order of the table.
+// The optics options with --q-um; parsed in the order of the table.
 model::Scene scene_of(const ParsedOptions& options) {
     const Optics optics = optics_of(options);
-    return optics.scene(alignment_of(options, options.number("--q")));
+    return optics.scene(alignment_of(options, options.number("--q-um") / kUmPerM));
 }
 
 std::vector<std::string_view> keys_of(Method method, bool details) {
-    std::vector<std::string_view> keys{"z", "eta", "signal"};
+    std::vector<std::string_view> keys{"z_m", "eta", "signal"};
     if (method == Method::mc) keys.emplace_back("stderr");
     if (details && method == Method::exact) {
         keys.insert(keys.end(), {"error", "path", "cone", "evaluations"});
@@ -145,7 +145,7 @@ void run(const ParsedOptions& options, std::FILE* out) {
     const Format format = format_from_name(options.choice("--format", {"csv", "json"}));
     const bool details = options.given("--details");
     const model::Scene scene = scene_of(options);
-    const std::vector<double> z = parse_altitudes("--z", options.text("--z"));
+    const std::vector<double> z = parse_altitudes("--z-m", options.text("--z-m"));
     for (const double zi : z) model::check_altitude(scene, zi);
 
     RecordWriter writer(out, format, keys_of(method, details));

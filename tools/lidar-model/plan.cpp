@@ -21,12 +21,12 @@ constexpr std::array kPlanOptions{
                "guess of the infinity focus s0, around which the positions lie, um", "0"},
     kSignOption[0],
     OptionSpec{"--max-positions", "N", "designs with 2 to N positions are compared (N <= 10)", "5"},
-    OptionSpec{"--q-min", "M",
-               "lowest candidate fiber offset q, m (with --q-max: the stage's travel, in q)",
-               "-2e-3"},
-    OptionSpec{"--q-max", "M", "highest candidate fiber offset q, m", "4e-3"},
-    OptionSpec{"--q-step", "M", "spacing of the candidate offsets, m (at most 200 candidates)",
-               "0.25e-3"},
+    OptionSpec{"--q-min-um", "UM",
+               "lowest candidate fiber offset q, um (with --q-max-um: the stage's travel, in q)",
+               "-2000"},
+    OptionSpec{"--q-max-um", "UM", "highest candidate fiber offset q, um", "4000"},
+    OptionSpec{"--q-step-um", "UM", "spacing of the candidate offsets, um (at most 200 candidates)",
+               "250"},
     OptionSpec{"--min-shots", "N", "fewest shots at one position", "100"},
     OptionSpec{"--format", "json|text",
                "output format: one JSON object (full precision), or aligned key value lines "
@@ -45,7 +45,7 @@ constexpr std::string_view kDescription =
     "--max-positions, placed around --s0-guess-um) and shots per position (the budget split\n"
     "equally) that minimise the Cramer-Rao bound of s0 for the scene, the estimator's own\n"
     "bound, so what calibrate reaches when the truth is as planned. Scene options as for\n"
-    "simulate (SignalScene::reference() by default). JSON keys: positions_um, shots, q_m\n"
+    "simulate (SignalScene::reference() by default). JSON keys: positions_um, shots, q_um\n"
     "(where the positions put the fiber if s0 is the guess), expected_sigma_um (1 sigma),\n"
     "instrument_time_s (shots / repetition rate), sigma_by_positions_um {\"N\": best bound\n"
     "with exactly N positions}.";
@@ -63,8 +63,8 @@ void write_json(std::FILE* out, const model::FocusPlan& plan) {
     for (const double s : plan.positions_um) json.value(s);
     json.end_array().key("shots").begin_array();
     for (const std::uint64_t n : plan.shots) json.value(n);
-    json.end_array().key("q_m").begin_array();
-    for (const double q : plan.q_m) json.value(q);
+    json.end_array().key("q_um").begin_array();
+    for (const double q : plan.q_m) json.value(q * kUmPerM);
     json.end_array()
         .field("expected_sigma_um", plan.expected_sigma_um)
         .field("instrument_time_s", plan.instrument_time_s)
@@ -84,11 +84,11 @@ void write_text(std::FILE* out, const model::FocusPlan& plan) {
     std::vector<std::string> q;
     for (const double s : plan.positions_um) positions.push_back(rounded(s));
     for (const std::uint64_t n : plan.shots) shots.push_back(std::to_string(n));
-    for (const double v : plan.q_m) q.push_back(rounded(v));
+    for (const double v : plan.q_m) q.push_back(rounded(v * kUmPerM));
     std::vector<std::pair<std::string, std::string>> lines{
         {"positions_um", joined(positions)},
         {"shots", joined(shots)},
-        {"q_m", joined(q)},
+        {"q_um", joined(q)},
         {"expected_sigma_um", rounded(plan.expected_sigma_um)},
         {"instrument_time_s", rounded(plan.instrument_time_s)},
     };
@@ -110,9 +110,9 @@ void run(const ParsedOptions& options, std::FILE* out) {
         .budget_shots = options.count("--budget-shots"),
         .s0_guess_um = options.number("--s0-guess-um"),
         .sign = sign_of(options),
-        .q_min_m = options.number("--q-min"),
-        .q_max_m = options.number("--q-max"),
-        .q_step_m = options.number("--q-step"),
+        .q_min_m = options.number("--q-min-um") / kUmPerM,
+        .q_max_m = options.number("--q-max-um") / kUmPerM,
+        .q_step_m = options.number("--q-step-um") / kUmPerM,
         .max_positions = options.count("--max-positions"),
         .min_shots = options.count("--min-shots"),
     };
@@ -130,8 +130,8 @@ const Command& plan_command() {
     static constexpr Command kCommand{
         "plan",
         "plan [scene options] --budget-shots N [--s0-guess-um X] [--sign +1|-1]\n"
-        "[--max-positions N] [--q-min M --q-max M --q-step M] [--min-shots N]\n"
-        "[--format json|text]",
+        "[--max-positions N] [--q-min-um UM --q-max-um UM --q-step-um UM]\n"
+        "[--min-shots N] [--format json|text]",
         kDescription, kOptions, run};
     return kCommand;
 }

@@ -248,38 +248,72 @@ std::string quoted(std::string_view text) {
 }
 
 // --------------------------------------------------------------------------------------
+// The names that differ between the versions: version 1 named the optics by the paper's
+// symbols and spelt values its own way; version 2 uses the names of the configuration and
+// the other tools (docs/GLOSSARY.md). Everything else is the same in both.
+
+struct Names {
+    std::string_view mirror_diameter, focal_length, obstruction_diameter, core_diameter,
+        numerical_aperture, beam_diameter, beam_divergence;
+    std::string_view top_hat, photon_counting;
+    std::string_view mv_per_photoelectron, noise_rms, offset, input_range;
+    std::string_view position;
+};
+
+constexpr Names kVersion1{"D_m",
+                          "f_m",
+                          "Do_m",
+                          "df_m",
+                          "na",
+                          "Dt_m",
+                          "theta_rad",
+                          "tophat",
+                          "photon_counting",
+                          "mV_per_photoelectron",
+                          "noise_rms_mV",
+                          "offset_mV",
+                          "input_range_mV",
+                          "stage_position_um"};
+constexpr Names kVersion2{
+    "mirror_diameter_m",  "focal_length_m",       "obstruction_diameter_m", "core_diameter_m",
+    "numerical_aperture", "beam_diameter_m",      "beam_divergence_rad",    "top-hat",
+    "photon-counting",    "mv_per_photoelectron", "noise_rms_mv",           "offset_mv",
+    "input_range_mv",     "position_um"};
+
+// --------------------------------------------------------------------------------------
 // The instrument.
 
 // The JSON key of each optics parameter, by the model's name for it (ParameterError).
-std::string optics_key(const std::string& parameter) {
-    static constexpr std::array<std::pair<std::string_view, std::string_view>, 8> kKeys{{
-        {"D", "D_m"},
-        {"f", "f_m"},
-        {"D_o", "Do_m"},
-        {"d_f", "df_m"},
-        {"A_n", "na"},
-        {"D_t", "Dt_m"},
-        {"theta", "theta_rad"},
+std::string optics_key(const std::string& parameter, const Names& n) {
+    const std::array<std::pair<std::string_view, std::string_view>, 8> keys{{
+        {"D", n.mirror_diameter},
+        {"f", n.focal_length},
+        {"D_o", n.obstruction_diameter},
+        {"d_f", n.core_diameter},
+        {"A_n", n.numerical_aperture},
+        {"D_t", n.beam_diameter},
+        {"theta", n.beam_divergence},
         {"truncation", "truncation"},
     }};
-    for (const auto& [p, key] : kKeys) {
+    for (const auto& [p, key] : keys) {
         if (p == parameter) return "instrument." + std::string(key);
     }
     return "instrument";
 }
 
-model::Scene read_optics(const Node& in) {
-    const double D = in["D_m"].number();
-    const double f = in["f_m"].number();
-    const double D_o = in["Do_m"].number();
-    const double d_f = in["df_m"].number();
-    const double A_n = in["na"].number();
-    const double D_t = in["Dt_m"].number();
-    const double theta = in["theta_rad"].number();
+model::Scene read_optics(const Node& in, const Names& n) {
+    const double D = in[n.mirror_diameter].number();
+    const double f = in[n.focal_length].number();
+    const double D_o = in[n.obstruction_diameter].number();
+    const double d_f = in[n.core_diameter].number();
+    const double A_n = in[n.numerical_aperture].number();
+    const double D_t = in[n.beam_diameter].number();
+    const double theta = in[n.beam_divergence].number();
     const Node profile = in["profile"];
     const std::string_view name = profile.string();
-    if (name != "gaussian" && name != "tophat") {
-        fail(profile.path(), "expected \"gaussian\" or \"tophat\", got " + quoted(name));
+    if (name != "gaussian" && name != n.top_hat) {
+        fail(profile.path(),
+             "expected \"gaussian\" or " + quoted(n.top_hat) + ", got " + quoted(name));
     }
     const double truncation = in["truncation"].number();
     try {
@@ -291,33 +325,34 @@ model::Scene read_optics(const Node& in) {
                                         truncation),
                             model::Alignment());
     } catch (const model::ParameterError& e) {
-        fail(optics_key(e.parameter()), e.what());
+        fail(optics_key(e.parameter(), n), e.what());
     }
 }
 
-model::Detector read_detector(const Node& d) {
+model::Detector read_detector(const Node& d, const Names& n) {
     const Node kind = d["kind"];
     const std::string_view name = kind.string();
     model::Detector detector;
-    if (name == "photon_counting") {
+    if (name == n.photon_counting) {
         detector = model::PhotonCountingDetector{.efficiency = d["efficiency"].number(),
                                                  .dead_time_s = d["dead_time_s"].number(),
                                                  .dark_rate_hz = d["dark_rate_hz"].number()};
     } else if (name == "analog") {
         model::AnalogDetector a;
         a.efficiency = d["efficiency"].number();
-        a.mV_per_photoelectron = d["mV_per_photoelectron"].number();
+        a.mV_per_photoelectron = d[n.mv_per_photoelectron].number();
         a.excess_noise_factor = d["excess_noise_factor"].number();
-        a.noise_rms_mV = d["noise_rms_mV"].number();
-        a.offset_mV = d["offset_mV"].number();
+        a.noise_rms_mV = d[n.noise_rms].number();
+        a.offset_mV = d[n.offset].number();
         const Node bits = d["adc_bits"];
         const std::uint64_t b = bits.whole();
         if (b > std::numeric_limits<unsigned>::max()) fail(bits.path(), "too large");
         a.adc_bits = static_cast<unsigned>(b);
-        a.input_range_mV = d["input_range_mV"].number();
+        a.input_range_mV = d[n.input_range].number();
         detector = a;
     } else {
-        fail(kind.path(), "expected \"photon_counting\" or \"analog\", got " + quoted(name));
+        fail(kind.path(),
+             "expected " + quoted(n.photon_counting) + " or \"analog\", got " + quoted(name));
     }
     // The model checks detector fields where a signal scene is built; a scene with this
     // detector applies the same checks to a file's values.
@@ -329,10 +364,10 @@ model::Detector read_detector(const Node& d) {
     return detector;
 }
 
-model::FocusInstrument read_instrument(const Node& in) {
+model::FocusInstrument read_instrument(const Node& in, const Names& n) {
     (void)in.object();
-    model::Scene optics = read_optics(in);
-    model::Detector detector = read_detector(in["detector"]);
+    model::Scene optics = read_optics(in, n);
+    model::Detector detector = read_detector(in["detector"], n);
 
     const Node pulse = in["pulse_length_m"];
     const double pulse_length_m = pulse.number();
@@ -363,10 +398,11 @@ model::FocusInstrument read_instrument(const Node& in) {
 // --------------------------------------------------------------------------------------
 // The profiles.
 
-model::Profile read_profile(const Node& p, model::DetectorKind kind, const model::Profile* first) {
+model::Profile read_profile(const Node& p, model::DetectorKind kind, const model::Profile* first,
+                            const Names& n) {
     (void)p.object();
     model::Profile profile;
-    profile.stage_position_um = p["stage_position_um"].number();
+    profile.stage_position_um = p[n.position].number();
     const Node shots = p["shots"];
     profile.shots = shots.whole();
     if (profile.shots < 1) fail(shots.path(), "0 is out of range: must be >= 1");
@@ -374,12 +410,15 @@ model::Profile read_profile(const Node& p, model::DetectorKind kind, const model
     profile.first_bin_range_m = p["first_bin_range_m"].number();
     const Node k = p["kind"];
     const std::string_view name = k.string();
-    if (name != "photon_counting" && name != "analog") {
-        fail(k.path(), "expected \"photon_counting\" or \"analog\", got " + quoted(name));
+    if (name != n.photon_counting && name != "analog") {
+        fail(k.path(),
+             "expected " + quoted(n.photon_counting) + " or \"analog\", got " + quoted(name));
     }
-    if (name != detector_kind_name(kind)) {
+    const std::string_view expected =
+        kind == model::DetectorKind::analog ? "analog" : n.photon_counting;
+    if (name != expected) {
         fail(k.path(), quoted(name) + " differs from the instrument's detector (" +
-                           std::string(detector_kind_name(kind)) + ")");
+                           std::string(expected) + ")");
     }
     profile.kind = kind;
 
@@ -410,20 +449,21 @@ model::Profile read_profile(const Node& p, model::DetectorKind kind, const model
 void write_instrument(JsonWriter& json, const model::FocusInstrument& instrument,
                       double wavelength_m, double repetition_rate_hz) {
     const model::Scene& o = instrument.optics;
+    const Names& n = kVersion2;
     json.begin_object();
-    json.field("D_m", o.receiver().mirror_diameter_m())
-        .field("f_m", o.receiver().focal_length_m())
-        .field("Do_m", o.receiver().obstruction_diameter_m())
-        .field("df_m", o.fiber().core_diameter_m())
-        .field("na", o.fiber().numerical_aperture())
-        .field("Dt_m", o.beam().initial_diameter_m())
-        .field("theta_rad", o.beam().divergence_rad())
+    json.field(n.mirror_diameter, o.receiver().mirror_diameter_m())
+        .field(n.focal_length, o.receiver().focal_length_m())
+        .field(n.obstruction_diameter, o.receiver().obstruction_diameter_m())
+        .field(n.core_diameter, o.fiber().core_diameter_m())
+        .field(n.numerical_aperture, o.fiber().numerical_aperture())
+        .field(n.beam_diameter, o.beam().initial_diameter_m())
+        .field(n.beam_divergence, o.beam().divergence_rad())
         .field("profile",
-               o.beam().profile() == model::BeamProfile::gaussian ? "gaussian" : "tophat")
+               o.beam().profile() == model::BeamProfile::gaussian ? "gaussian" : n.top_hat)
         .field("truncation", o.beam().truncation());
     json.key("detector").begin_object();
     if (const auto* pc = std::get_if<model::PhotonCountingDetector>(&instrument.detector)) {
-        json.field("kind", "photon_counting")
+        json.field("kind", n.photon_counting)
             .field("efficiency", pc->efficiency)
             .field("dead_time_s", pc->dead_time_s)
             .field("dark_rate_hz", pc->dark_rate_hz);
@@ -431,17 +471,17 @@ void write_instrument(JsonWriter& json, const model::FocusInstrument& instrument
         const auto& a = std::get<model::AnalogDetector>(instrument.detector);
         json.field("kind", "analog")
             .field("efficiency", a.efficiency)
-            .field("mV_per_photoelectron", a.mV_per_photoelectron)
+            .field(n.mv_per_photoelectron, a.mV_per_photoelectron)
             .field("excess_noise_factor", a.excess_noise_factor)
-            .field("noise_rms_mV", a.noise_rms_mV)
-            .field("offset_mV", a.offset_mV)
+            .field(n.noise_rms, a.noise_rms_mV)
+            .field(n.offset, a.offset_mV)
             .field("adc_bits", std::uint64_t{a.adc_bits})
-            .field("input_range_mV", a.input_range_mV);
+            .field(n.input_range, a.input_range_mV);
     }
     json.end_object();
     json.field("pulse_length_m", instrument.pulse_length_m)
         .field("sample_interval_s", instrument.sample_interval_s)
-        .field("wavelength_m", wavelength_m)
+        .field("wavelength_nm", wavelength_m * 1e9)
         .field("repetition_rate_hz", repetition_rate_hz)
         .key("sign")
         .integer(instrument.sign);
@@ -450,7 +490,7 @@ void write_instrument(JsonWriter& json, const model::FocusInstrument& instrument
 
 void write_profile(JsonWriter& json, const model::Profile& profile) {
     json.begin_object()
-        .field("stage_position_um", profile.stage_position_um)
+        .field(kVersion2.position, profile.stage_position_um)
         .field("shots", profile.shots)
         .field("bin_width_m", profile.bin_width_m)
         .field("first_bin_range_m", profile.first_bin_range_m)
@@ -473,12 +513,13 @@ ProfileSet read_profile_set(std::string_view text) {
     const Node version = root["version"];
     const auto v = number_of(version.value());
     if (!v) wrong_type(version.path(), version.value(), "a number");
-    if (*v != static_cast<double>(kProfilesVersion)) {
-        fail(version.path(), round_trip(*v) + " is not supported (this tool reads version " +
+    if (*v != 1.0 && *v != static_cast<double>(kProfilesVersion)) {
+        fail(version.path(), round_trip(*v) + " is not supported (this tool reads versions 1 to " +
                                  std::to_string(kProfilesVersion) + ")");
     }
+    const Names& names = *v == 1.0 ? kVersion1 : kVersion2;
 
-    model::FocusInstrument instrument = read_instrument(root["instrument"]);
+    model::FocusInstrument instrument = read_instrument(root["instrument"], names);
     const model::DetectorKind kind =
         std::holds_alternative<model::AnalogDetector>(instrument.detector)
             ? model::DetectorKind::analog
@@ -488,7 +529,8 @@ ProfileSet read_profile_set(std::string_view text) {
     std::vector<model::Profile> read;
     read.reserve(n);
     for (std::size_t k = 0; k < n; ++k) {
-        read.push_back(read_profile(profiles.element(k), kind, k == 0 ? nullptr : &read.front()));
+        read.push_back(
+            read_profile(profiles.element(k), kind, k == 0 ? nullptr : &read.front(), names));
     }
     return ProfileSet{std::move(instrument), std::move(read)};
 }

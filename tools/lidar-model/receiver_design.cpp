@@ -4,6 +4,15 @@ namespace lidar::cli {
 
 namespace md = lidar::model::design;
 
+namespace {
+
+// q is printed in um, as everywhere (docs/GLOSSARY.md).
+std::optional<double> in_um(const std::optional<double>& q_m) {
+    return q_m ? std::optional<double>(*q_m * 1e6) : std::nullopt;
+}
+
+}  // namespace
+
 ExactDesign exact_design(const model::Scene& scene_at_focus) {
     ExactDesign out;
     out.z_m_m = md::exact_critical_altitudes(scene_at_focus).z_full_m;
@@ -25,23 +34,25 @@ model::Scene design_scene(double D_m, double f_m, double D_o_m, double d_f_m, do
 }
 
 std::vector<std::string_view> paper_design_keys() {
-    return {"f_m", "z_o_m", "z_t_m", "z_m_m", "q_m", "z_o_approx_m"};
+    return {"focal_length_m", "z_o_m", "z_t_m", "z_m_m", "q_um", "z_o_approx_m"};
 }
 
 void append_cells(std::vector<Cell>& cells, const model::design::PaperDesign& paper) {
     cells.insert(cells.end(),
                  {paper.f_m, optional_cell(paper.z_o_m), optional_cell(paper.z_t_m),
-                  optional_cell(paper.z_m_m), optional_cell(paper.q_m), paper.z_o_approx_m});
+                  optional_cell(paper.z_m_m), optional_cell(in_um(paper.q_m)), paper.z_o_approx_m});
 }
 
 std::vector<std::string_view> exact_design_keys() {
-    return {"exact_z_m_m", "exact_q_max_capture_m", "exact_z_t_m", "exact_z_o_m", "exact_z_dark_m"};
+    return {"exact_z_m_m", "exact_q_max_capture_um", "exact_z_t_m", "exact_z_o_m",
+            "exact_z_dark_m"};
 }
 
 void append_cells(std::vector<Cell>& cells, const ExactDesign& exact) {
-    cells.insert(cells.end(), {optional_cell(exact.z_m_m), optional_cell(exact.q_max_capture_m),
-                               optional_cell(exact.z_t_m), optional_cell(exact.z_o_m),
-                               optional_cell(exact.z_dark_m)});
+    cells.insert(
+        cells.end(),
+        {optional_cell(exact.z_m_m), optional_cell(in_um(exact.q_max_capture_m)),
+         optional_cell(exact.z_t_m), optional_cell(exact.z_o_m), optional_cell(exact.z_dark_m)});
 }
 
 Cell optional_cell(const std::optional<double>& value) {

@@ -34,11 +34,12 @@ struct ExactDesign {
 [[nodiscard]] model::Scene design_scene(double D_m, double f_m, double D_o_m, double d_f_m,
                                         double A_n, double D_t_m, double theta_rad);
 
-/// Keys of the paper's values: f_m, z_o_m, z_t_m, z_m_m, q_m, z_o_approx_m.
+/// Keys of the paper's values: focal_length_m, z_o_m, z_t_m, z_m_m, q_um, z_o_approx_m (q in
+/// um, as everywhere).
 [[nodiscard]] std::vector<std::string_view> paper_design_keys();
 void append_cells(std::vector<Cell>& cells, const model::design::PaperDesign& paper);
 
-/// Keys of the exact values: exact_z_m_m, exact_q_max_capture_m, exact_z_t_m, exact_z_o_m,
+/// Keys of the exact values: exact_z_m_m, exact_q_max_capture_um, exact_z_t_m, exact_z_o_m,
 /// exact_z_dark_m.
 [[nodiscard]] std::vector<std::string_view> exact_design_keys();
 void append_cells(std::vector<Cell>& cells, const ExactDesign& exact);

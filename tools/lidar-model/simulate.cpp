@@ -48,11 +48,11 @@ constexpr auto kOptions = join_options(kOpticsOptions, kMisalignmentOptions, kBe
 
 constexpr std::string_view kDescription =
     "Simulated lidar returns for a focus calibration: at each stage position s_k the fiber\n"
-    "sits at q_k = sign (s_k - s0) 1e-6 m, the expected range-binned profile follows from\n"
+    "sits at q_k = sign (s_k - s0) (in um), the expected range-binned profile follows from\n"
     "the lidar equation with the exact capture efficiency (and the misalignment options),\n"
     "and one accumulated profile is drawn around it (Poisson counts, or Gaussian analog\n"
     "samples through the ADC) with seed N + k: the same options give the same file.\n"
-    "Writes one JSON document {\"format\":\"lidar-focus-profiles\",\"version\":1,\n"
+    "Writes one JSON document {\"format\":\"lidar-focus-profiles\",\"version\":2,\n"
     "\"instrument\":{...},\"profiles\":[...],\"truth\":{...}}: the instrument as the\n"
     "estimator knows it, one profile per position (4096 bins by default), and the truth\n"
     "(s0, misalignment, seeds, atmosphere, laser, sky), which calibrate never reads.\n"
@@ -72,7 +72,7 @@ std::string micrometres(double um) {
 std::string_view aerosol_kind_name(model::AerosolLayer::Kind kind) {
     switch (kind) {
         case model::AerosolLayer::Kind::boundary_layer:
-            return "bl";
+            return "boundary-layer";
         case model::AerosolLayer::Kind::elevated:
             return "elevated";
         case model::AerosolLayer::Kind::cloud:
@@ -87,29 +87,29 @@ void write_truth(JsonWriter& json, double s0_um, const model::AlignmentValues& m
                  const std::vector<model::SignalScene>& at) {
     json.begin_object()
         .field("s0_um", s0_um)
-        .field("fiber_dx_m", misalignment.fiber_dx_m)
-        .field("fiber_dy_m", misalignment.fiber_dy_m)
+        .field("fiber_dx_um", misalignment.fiber_dx_m * kUmPerM)
+        .field("fiber_dy_um", misalignment.fiber_dy_m * kUmPerM)
         .field("tilt_x_rad", misalignment.tilt_x_rad)
         .field("tilt_y_rad", misalignment.tilt_y_rad)
-        .field("offset_x_m", misalignment.offset_x_m)
-        .field("offset_y_m", misalignment.offset_y_m)
+        .field("offset_x_um", misalignment.offset_x_m * kUmPerM)
+        .field("offset_y_um", misalignment.offset_y_m * kUmPerM)
         .field("seed", seed);
     json.key("profile_seeds").begin_array();
     for (std::size_t k = 0; k < at.size(); ++k) json.value(seed + k);
     json.end_array();
-    json.key("q_m").begin_array();
-    for (const auto& s : at) json.value(s.optics().alignment().q_m());
+    json.key("q_um").begin_array();
+    for (const auto& s : at) json.value(s.optics().alignment().q_m() * kUmPerM);
     json.end_array();
 
     json.line_break().key("scene").begin_object();
     const model::Laser& laser = scene.laser();
-    json.field("pulse_energy_J", laser.pulse_energy_J())
+    json.field("pulse_energy_j", laser.pulse_energy_J())
         .field("pulse_duration_s", laser.pulse_duration_s())
         .field("photons_per_pulse", laser.photons_per_pulse())
         .field("bins", std::uint64_t{scene.sampling().bins()})
         .field("collecting_area_m2", scene.collecting_area_m2())
         .field("field_of_view_sr", scene.field_of_view_sr())
-        .field("sky_radiance_W_per_m2_sr_nm", scene.sky().radiance_W_per_m2_sr_nm)
+        .field("sky_radiance_w_per_m2_sr_nm", scene.sky().radiance_W_per_m2_sr_nm)
         .field("filter_bandwidth_nm", scene.sky().filter_bandwidth_nm)
         .field("background_rate_hz", scene.background_rate_hz())
         .field("station_altitude_m", scene.atmosphere().station_altitude_m());
@@ -147,7 +147,7 @@ void run(const ParsedOptions& options, std::FILE* out) {
     const std::string path(options.text("--out"));
     const model::SignalScene scene = signal_scene_of(options, aligned_at_focus, shots);
 
-    // The scene at each position: q_k = sign (s_k - s0) 1e-6 m must keep |q| < f/2.
+    // The scene at each position: q_k = sign (s_k - s0) um must keep |q| < f/2.
     std::vector<model::SignalScene> at;
     at.reserve(positions_um.size());
     for (const double s : positions_um) {
@@ -159,9 +159,10 @@ void run(const ParsedOptions& options, std::FILE* out) {
             if (e.parameter() != "q") throw;
             throw UsageError("--positions-um",
                              "stage position " + micrometres(s) + " um with --true-s0-um " +
-                                 micrometres(s0_um) +
-                                 " puts the fiber at q = " + round_trip(e.value()) +
-                                 " m, out of range: must be " + e.allowed());
+                                 micrometres(s0_um) + " puts the fiber at q = " +
+                                 micrometres(static_cast<double>(sign) * (s - s0_um)) +
+                                 " um, out of range: must be " +
+                                 range_in_unit(e.allowed(), kUmPerM, "um") + " (|q| < f/2)");
         }
         at.push_back(scene.with_alignment(a));
     }

@@ -19,17 +19,17 @@ constexpr std::array kOptions{
 
 constexpr std::string_view kDescription =
     "Table 1 of the paper (1-mm fiber of NA 0.2, D_o = D_t = 5 cm, theta = 0.09 mrad), one\n"
-    "row per mirror diameter, all in metres:\n"
-    "  D_m                    mirror diameter D\n"
-    "  f_m, z_o_m, z_t_m, z_m_m, q_m, z_o_approx_m\n"
+    "row per mirror diameter, in metres but q in micrometres (the unit is in each key):\n"
+    "  mirror_diameter_m      mirror diameter D\n"
+    "  focal_length_m, z_o_m, z_t_m, z_m_m, q_um, z_o_approx_m\n"
     "                         the paper's equations: f (Eq. 27), z_o (Eq. 36 at the q of\n"
     "                         Eq. 21), z_t (Eq. 28), z_m (Eq. 15), q (Eq. 21), z_o ~ f D_o/d_f\n"
     "                         (Eq. 37)\n"
-    "  printed_f_m, printed_z_o_m, printed_z_t_m, printed_z_m_m\n"
+    "  printed_focal_length_m, printed_z_o_m, printed_z_t_m, printed_z_m_m\n"
     "                         the values as printed in the paper\n"
     "  exact_z_m_m            exact model, fiber at the infinity focus: lowest altitude of\n"
     "                         full capture (eta = 1)\n"
-    "  exact_q_max_capture_m  exact maximum-capture offset: lowest full capture that lasts\n"
+    "  exact_q_max_capture_um exact maximum-capture offset: lowest full capture that lasts\n"
     "                         to infinity\n"
     "  exact_z_t_m, exact_z_o_m, exact_z_dark_m\n"
     "                         exact model at that offset: lowest altitude of full capture,\n"
@@ -41,10 +41,10 @@ constexpr std::string_view kDescription =
 void run(const ParsedOptions& options, std::FILE* out) {
     const Format format = format_from_name(options.choice("--format", {"text", "csv", "json"}));
 
-    std::vector<std::string_view> keys{"D_m"};
+    std::vector<std::string_view> keys{"mirror_diameter_m"};
     for (const auto k : paper_design_keys()) keys.push_back(k);
     for (const std::string_view k :
-         {"printed_f_m", "printed_z_o_m", "printed_z_t_m", "printed_z_m_m"}) {
+         {"printed_focal_length_m", "printed_z_o_m", "printed_z_t_m", "printed_z_m_m"}) {
         keys.emplace_back(k);
     }
     for (const auto k : exact_design_keys()) keys.push_back(k);
