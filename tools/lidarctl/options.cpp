@@ -19,22 +19,40 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
     {"--token-file", "FILE", "operator token for a TCP session (first line of FILE)"},
     {"--json", "", "print the result as JSON instead of text"},
     {"--no-wait", "", "do not wait for a long operation to end; print its id"},
-    {"--timeout", "S", "seconds to wait for the connection and each reply (default 10)"},
+    {"--timeout-s", "S", "seconds to wait for the connection and each reply (default 10)"},
     {"--help", "", "print this help"},
     {"--axis", "AXIS", "stage axis: z (default), x or y"},
-    {"--rate", "HZ", "laser repetition rate"},
+    {"--rate-hz", "HZ", "laser repetition rate for laser start, Hz (default: the configured rate)"},
     {"--shots", "N", "laser shots per profile"},
     {"--no-record", "", "do not save the acquired profile to a file"},
-    {"--positions", "A,B,C", "stage positions of the focus scan (micrometres)"},
+    {"--positions-um", "A,B,C", "stage positions of the focus scan, um"},
     {"--target", "MODE", "focus target: infinity, max-capture, dynamic-range or given-q"},
-    {"--target-q-um", "Q", "fiber offset q for the given-q target (micrometres)"},
+    {"--target-q-um", "Q", "fiber offset q for the given-q target, um"},
     {"--limit", "N", "most calibrations to list"},
-    {"--z", "Z1,Z2,...", "ranges (metres)"},
-    {"--q-um", "Q", "fiber offset q (micrometres)"},
+    {"--z-m", "Z1,Z2,...", "ranges, m"},
+    {"--q-um", "Q", "fiber offset q from the infinity focus, um"},
 });
 
+// The options that took their unit into their name (docs/GLOSSARY.md), with the name that
+// app.cpp still asks for: CommandLine files a given option under that name, so given(),
+// value() and given_names() answer as before. PENDING: once app.cpp asks for the new names
+// (its lookups, its command table and its messages), this table goes.
+constexpr auto kAppNames = std::to_array<std::pair<std::string_view, std::string_view>>({
+    {"--timeout-s", "--timeout"},
+    {"--rate-hz", "--rate"},
+    {"--positions-um", "--positions"},
+    {"--z-m", "--z"},
+});
+
+std::string_view app_name(std::string_view name) {
+    for (const auto& [now, before] : kAppNames) {
+        if (name == now) return before;
+    }
+    return name;
+}
+
 constexpr auto kGlobal = std::to_array<std::string_view>(
-    {"--socket", "--tcp", "--token-file", "--json", "--no-wait", "--timeout", "--help"});
+    {"--socket", "--tcp", "--token-file", "--json", "--no-wait", "--timeout-s", "--help"});
 
 std::string quoted(std::string_view text) {
     return "'" + std::string(text) + "'";
@@ -47,7 +65,8 @@ std::span<const OptionSpec> option_table() {
 }
 
 bool is_global_option(std::string_view name) {
-    return std::find(kGlobal.begin(), kGlobal.end(), name) != kGlobal.end();
+    return std::any_of(kGlobal.begin(), kGlobal.end(),
+                       [&](std::string_view g) { return g == name || app_name(g) == name; });
 }
 
 CommandLine::CommandLine(std::span<const std::string_view> args) {
@@ -75,7 +94,7 @@ CommandLine::CommandLine(std::span<const std::string_view> args) {
         const auto spec = std::find_if(kOptions.begin(), kOptions.end(),
                                        [&](const OptionSpec& s) { return s.name == name; });
         if (spec == kOptions.end()) throw UsageError(std::string(name) + ": unknown option");
-        if (given(name)) throw UsageError(std::string(name) + ": given more than once");
+        if (given(app_name(name))) throw UsageError(std::string(name) + ": given more than once");
         std::string_view value;
         if (spec->value_name.empty()) {
             if (inline_value) throw UsageError(std::string(name) + ": takes no value");
@@ -87,7 +106,7 @@ CommandLine::CommandLine(std::span<const std::string_view> args) {
             throw UsageError(std::string(name) + ": needs a value (" +
                              std::string(spec->value_name) + ")");
         }
-        options_.emplace_back(name, value);
+        options_.emplace_back(app_name(name), value);
     }
 }
 

@@ -27,7 +27,9 @@ class CommandLine {
   public:
     /// Splits args into words and options ("--name value", "--name=value"; a value may
     /// start with one '-' for negative numbers). Throws UsageError for an unknown or
-    /// repeated option or a missing value.
+    /// repeated option or a missing value. An option that took its unit into its name
+    /// (--timeout-s, --rate-hz, --positions-um, --z-m) is filed under its earlier name
+    /// (--timeout, ...), which app.cpp asks for until it is renamed there (options.cpp).
     explicit CommandLine(std::span<const std::string_view> args);
 
     [[nodiscard]] const std::vector<std::string_view>& words() const noexcept { return words_; }
