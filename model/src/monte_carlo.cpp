@@ -1,7 +1,7 @@
 // Monte Carlo ray trace of the capture efficiency: the paper's simulation (Sec. 5) with
 // the geometry of docs/MODEL.md.
 //
-// Conventions (as in the header and ../shared/MODEL.md): SI units; thin lens of focal
+// Conventions (as in the header and docs/MODEL.md, "Conventions"): SI units; thin lens of focal
 // length f at z = 0; fiber face in the plane w = f + q behind it, core radius d_f/2
 // centred at (fiber_dx, fiber_dy); beam centre at altitude z at c_b = (offset + tilt*z),
 // D_z = D_t + theta*z (Eq. 2). A ray from the scatterer at lateral position s through the

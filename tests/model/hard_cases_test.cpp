@@ -1,4 +1,4 @@
-// Every hard case of ../shared/MODEL.md: a finite result within the requested tolerance
+// Every hard case of docs/MODEL.md ("Hard cases"): a finite result within the requested tolerance
 // (checked against the extended-precision reference) or a clear error; never NaN.
 #include <cmath>
 #include <limits>

@@ -1,13 +1,12 @@
 // Geometric capture efficiency eta(z) of a fiber behind the receiver.
 //
-// Definition (../shared/MODEL.md): eta(z) is the fraction of the return power from
-// altitude z that reaches the pupil annulus (outer diameter D, obstruction D_o) and lands
-// inside the fiber core (optionally also inside the acceptance cone asin(A_n)). A
-// scatterer at (xs, ys, z) lights the pupil uniformly; its rays cross the fiber plane
-// w = f + q as an annulus centred at -(xs, ys)*w/z with radii |1 - w/v|*D/2 and
-// |1 - w/v|*D_o/2, v = z f/(z - f) (Eq. 6). The per-scatterer fraction is the overlap of
-// the core disk with that annulus over the annulus area; eta is its average over the
-// beam cross-section weighted by the beam profile.
+// Definition (docs/MODEL.md, "The exact capture efficiency"): eta(z) is the fraction of the return
+// power from altitude z that reaches the pupil annulus (outer diameter D, obstruction D_o) and
+// lands inside the fiber core (optionally also inside the acceptance cone asin(A_n)). A scatterer
+// at (xs, ys, z) lights the pupil uniformly; its rays cross the fiber plane w = f + q as an annulus
+// centred at -(xs, ys)*w/z with radii |1 - w/v|*D/2 and |1 - w/v|*D_o/2, v = z f/(z - f) (Eq. 6).
+// The per-scatterer fraction is the overlap of the core disk with that annulus over the annulus
+// area; eta is its average over the beam cross-section weighted by the beam profile.
 //
 // Relative signal strength S(z) = eta(z) * (z_ref/z)^2 with z_ref = 1000 m (Fig. 6).
 //

@@ -1,9 +1,10 @@
 // Validated parameters of the capture-efficiency model.
 //
-// Conventions (docs/MODEL.md, ../shared/MODEL.md): SI units throughout (metres,
-// radians); axis z along the receiver axis towards the sky; the collecting mirror is an
-// equivalent thin lens of focal length f at z = 0; the fiber face lies at w = f + q behind
-// it, q > 0 beyond the infinity focus. Symbols are the paper's (Jenness et al., Appl. Opt.
+// Conventions (docs/MODEL.md, "Conventions"): SI units throughout (metres, radians; the
+// tools, the configuration and the API give q and offsets in um, docs/GLOSSARY.md); axis z
+// along the receiver axis towards the sky; the collecting mirror is an equivalent thin lens
+// of focal length f at z = 0; the fiber face lies at w = f + q behind it, q > 0 beyond the
+// infinity focus. Symbols are the paper's (Jenness et al., Appl. Opt.
 // 1997): D, f, D_o, D_t, theta, d_f, A_n.
 //
 // Every constructor checks its arguments and throws ParameterError naming the parameter
