@@ -1,5 +1,6 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
 # One executable per component, linked against that component's target.
 add_executable(model_tests
@@ -29,6 +30,7 @@ add_subdirectory(config)
 add_subdirectory(proto)
 add_subdirectory(lidarctl)
 add_subdirectory(systemd)
+add_subdirectory(vocabulary)
 
 # The focus estimator's acceptance on seeded simulations (docs/CALIBRATION.md): a program
 # that prints its tables and fails when a criterion does not hold.
