@@ -6,4 +6,4 @@ target_compile_definitions(config_tests PRIVATE
   LIDAR_CONFIG_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/config/examples"
   LIDAR_CONFIG_DEFAULT_FILE="${PROJECT_SOURCE_DIR}/config/default.toml")
 lidar_set_warnings(config_tests)
-gtest_discover_tests(config_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS config)
+lidar_discover_tests(config_tests DISCOVERY_TIMEOUT 60 LABELS config unit)

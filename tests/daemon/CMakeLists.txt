@@ -7,7 +7,7 @@ add_executable(daemon_unit_tests
 target_link_libraries(daemon_unit_tests PRIVATE lidar_daemon_core
                       GTest::gmock GTest::gtest_main)
 lidar_set_warnings(daemon_unit_tests)
-gtest_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
+lidar_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 LABELS daemon unit)
 
 # daemon_e2e_tests: the real lidar-focusd binary on simulated hardware, through its socket.
 add_executable(daemon_e2e_tests
@@ -19,4 +19,23 @@ add_dependencies(daemon_e2e_tests lidar-focusd)
 lidar_set_warnings(daemon_e2e_tests)
 # GCC 12 false positive inside <streambuf> (istreambuf_iterator) after inlining.
 target_compile_options(daemon_e2e_tests PRIVATE -Wno-null-dereference)
-gtest_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon TIMEOUT 300)
+# The e2e tests that take seconds each (calibrations, timeouts, kill -9, a full disk, a
+# stalled loop) are "slow": the fast preset leaves them out, the release and asan suites
+# run them.
+lidar_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+  LABELS daemon integration
+  SLOW Daemon.TheMonitorRunsDitherCyclesAndRaisesADriftAlarm
+       Daemon.SigtermMidMoveHaltsTheStageAndSavesStateAndARestartReloadsTheCalibration
+       Daemon.AClientLeavingMidCalibrationDoesNotDisturbIt
+       Daemon.CalibrationRecoversTheHiddenFocusWithinThreeSigma
+       Daemon.CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented
+       Daemon.ASlowDiskHoldsUpNeitherTheApiNorTheWatchdog
+       Daemon.AFaultMidCalibrationStopsTriggerAndStageAndIsReported
+       Daemon.AStalledEventLoopStopsTheTrainAndLatchesAFault
+       Durability.AFullDiskReachesTheClientAndNothingIsLost
+       Durability.ACalibrationReportedDoneSurvivesKillNine
+       Durability.ACalibrationBeingSavedIsNotFailedByALateInterlock
+       Durability.ARealFullFileSystemLosesNothing
+       ApiLimits.UnfinishedLinesAndSilentReadOnlySessionsTimeOut
+       ApiLimits.WrongTokensAreSlowedAndLockTheAddressOut
+       ApiLimits.TcpClientsNeverTakeTheOperatorsPlace)

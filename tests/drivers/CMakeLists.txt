@@ -24,4 +24,22 @@ target_compile_definitions(drivers_tests PRIVATE
 lidar_set_warnings(drivers_tests)
 # The integration tests run the simulator servers: build them with the tests.
 add_dependencies(drivers_tests lidar-sim-stage lidar-sim-licel)
-gtest_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
+# Tiers (tests/CMakeLists.txt): the suites below run in the process (scripted transports,
+# fake chips, the simulated drivers); every other suite starts a simulator server, socat or
+# pymodbus, or opens the machine's GPIO and USB devices, and is an integration test. A new
+# suite is an integration test until it is listed here.
+set(LIDAR_DRIVERS_UNIT_SUITES
+  DriverErrors ModbusEncoding ModbusRegisterMap UsbErrorCategory TicVariables TicProtocol
+  UsbScriptedTransport TicAxisTest TicSettingsValidation GpioTriggerSettings GpioTrigger
+  GpioPulseEngine LicelProtocol FocusStage SimStageMechanism FocusStageReview SimInstrument
+  SimTriggerSettings SimTrigger SimTriggerSafety SimDigitizer SimTriggerFaultKinds/SimTriggerFaults)
+list(TRANSFORM LIDAR_DRIVERS_UNIT_SUITES APPEND ".*")
+list(JOIN LIDAR_DRIVERS_UNIT_SUITES ":" lidar_drivers_unit_filter)
+lidar_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "${lidar_drivers_unit_filter}"
+                     LABELS drivers unit)
+# The integration tests that take seconds (Modbus over a pty, every preset over TCP, answer
+# timeouts) are also "slow", which the fast preset leaves out.
+lidar_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-${lidar_drivers_unit_filter}"
+                     LABELS drivers integration
+                     SLOW ModbusRtu.* Presets/ModbusPresetOverTcp.*
+                          ModbusFaults.SlowAnswersTimeOutThenTheLinkIsDeclaredLostAndRecovers)

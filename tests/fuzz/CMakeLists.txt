@@ -17,7 +17,7 @@ target_link_libraries(fuzz_smoke PRIVATE lidar_fuzz_targets lidar_daemon_core)
 target_compile_definitions(fuzz_smoke PRIVATE LIDAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 lidar_set_warnings(fuzz_smoke)
 add_test(NAME fuzz.smoke COMMAND fuzz_smoke)
-set_tests_properties(fuzz.smoke PROPERTIES LABELS fuzz TIMEOUT 600)
+set_tests_properties(fuzz.smoke PROPERTIES LABELS "fuzz;unit" TIMEOUT 600)
 
 if(LIDAR_BUILD_FUZZERS)
   foreach(t proto_message config_text licel_file licel_replies modbus_request tic_replies)

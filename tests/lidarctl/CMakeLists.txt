@@ -10,5 +10,5 @@ target_link_libraries(lidarctl_tests PRIVATE lidar::proto GTest::gmock GTest::gt
 target_compile_definitions(lidarctl_tests PRIVATE LIDARCTL_EXE="$<TARGET_FILE:lidarctl>")
 add_dependencies(lidarctl_tests lidarctl)
 lidar_set_warnings(lidarctl_tests)
-gtest_discover_tests(lidarctl_tests TEST_PREFIX "lidarctl." DISCOVERY_TIMEOUT 60
-                     PROPERTIES LABELS tools)
+lidar_discover_tests(lidarctl_tests TEST_PREFIX "lidarctl." DISCOVERY_TIMEOUT 60
+                     LABELS tools integration)

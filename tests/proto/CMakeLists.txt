@@ -11,4 +11,4 @@ target_link_libraries(proto_tests PRIVATE lidar::proto GTest::gmock GTest::gtest
 target_compile_definitions(proto_tests PRIVATE
   LIDAR_PROTO_API_MD="${PROJECT_SOURCE_DIR}/proto/API.md")
 lidar_set_warnings(proto_tests)
-gtest_discover_tests(proto_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS proto)
+lidar_discover_tests(proto_tests DISCOVERY_TIMEOUT 60 LABELS proto unit)

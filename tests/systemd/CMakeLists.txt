@@ -5,5 +5,5 @@ add_test(NAME systemd.verify
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/verify.sh ${CMAKE_BINARY_DIR} ${CMAKE_COMMAND})
 set_tests_properties(systemd.verify PROPERTIES
   SKIP_RETURN_CODE 77
-  LABELS systemd
+  LABELS "systemd;integration"
   TIMEOUT 120)

@@ -10,4 +10,6 @@ target_link_libraries(tools_tests PRIVATE lidar::model Boost::headers GTest::gte
 target_compile_definitions(tools_tests PRIVATE LIDAR_MODEL_EXE="$<TARGET_FILE:lidar-model>")
 add_dependencies(tools_tests lidar-model)
 lidar_set_warnings(tools_tests)
-gtest_discover_tests(tools_tests TEST_PREFIX "lidar-model." DISCOVERY_TIMEOUT 60)
+# plan's exchange search takes seconds: "slow", left out of the fast preset.
+lidar_discover_tests(tools_tests TEST_PREFIX "lidar-model." DISCOVERY_TIMEOUT 60
+                     LABELS tools integration SLOW Plan.PrintsTheLibrarysDesign)
