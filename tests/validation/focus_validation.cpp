@@ -251,9 +251,10 @@ int main(int argc, char** argv) {
             const char* name;
             AlignmentValues a;
         };
-        std::vector<Mis> mis{{"fiber decentre 0.1 mm", {.fiber_dx_m = 0.1e-3}},
-                             {"fiber decentre 0.2 mm", {.fiber_dx_m = 0.2e-3}},
-                             {"fiber decentre 0.4 mm", {.fiber_dx_m = 0.4e-3}},
+        // Lateral fiber offsets and q in um, as the tools give them (docs/GLOSSARY.md).
+        std::vector<Mis> mis{{"fiber decentre 100 um", {.fiber_dx_m = 0.1e-3}},
+                             {"fiber decentre 200 um", {.fiber_dx_m = 0.2e-3}},
+                             {"fiber decentre 400 um", {.fiber_dx_m = 0.4e-3}},
                              {"beam tilt 30 urad", {.tilt_x_rad = 30e-6}},
                              {"beam tilt 100 urad", {.tilt_x_rad = 100e-6}},
                              {"beam offset 5 cm (biaxial)", {.offset_x_m = 0.05}}};
@@ -315,9 +316,9 @@ int main(int argc, char** argv) {
             var += std::pow(ic.error[i] / ic.sigma[i] - mean, 2);
         var /= (in_control - 1);
         std::printf(
-            "\n## Misalignment detector (dither cycles of 3 x 40 000 shots at q = %.2f mm, +-300 "
+            "\n## Misalignment detector (dither cycles of 3 x 40 000 shots at q = %.0f um, +-300 "
             "um)\n\n",
-            op.q_m * 1e3);
+            op.q_m * 1e6);
         std::printf(
             "In control, %d cycles: standardised s0 residual mean %.3f, sd %.3f; typical sigma "
             "%.2f um.\n\n",
@@ -432,9 +433,9 @@ int main(int argc, char** argv) {
                 ++detected;
             }
             std::printf(
-                "| fiber decentre %.2f mm, detection delay | 1e-3 per hour | - | %s (%d of %d runs "
+                "| fiber decentre %.0f um, detection delay | 1e-3 per hour | - | %s (%d of %d runs "
                 "within 200 cycles) |\n",
-                dx * 1e3,
+                dx * 1e6,
                 detected > 0 ? (std::to_string(static_cast<long>(delay / detected)) + " s").c_str()
                              : "none",
                 detected, delay_runs);
