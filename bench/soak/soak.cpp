@@ -499,7 +499,7 @@ class Soak {
         std::ostringstream buffer;
         buffer << in.rdbuf();
         const std::string text = buffer.str();
-        return text.find("\"time_iso\":\"" + time + "\"") != std::string::npos;
+        return text.find("\"time\":\"" + time + "\"") != std::string::npos;
     }
 
     void check() {
