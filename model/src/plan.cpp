@@ -203,7 +203,7 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     require(std::abs(o.q_min_m) < 0.5 * f && std::isfinite(o.q_min_m), "plan.q_min_m", o.q_min_m,
             "|q| < f/2");
     require(std::abs(o.q_max_m) < 0.5 * f && o.q_max_m > o.q_min_m, "plan.q_max_m", o.q_max_m,
-            "> q_min_m and |q| < f/2");
+            "> q_min and |q| < f/2");
     require(o.q_step_m > 0.0 && (o.q_max_m - o.q_min_m) / o.q_step_m <= 200.0, "plan.q_step_m",
             o.q_step_m, "> 0, at most 200 candidates");
 
@@ -215,7 +215,7 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     for (const double q : cand_q) shapes.push_back(fisher.shape(q));
     const std::size_t C = cand_q.size();
     require(C >= 2, "plan.q_step_m", o.q_step_m,
-            "small enough for at least two candidates in [q_min_m, q_max_m]");
+            "small enough for at least two candidates in [q_min, q_max]");
 
     FocusPlan best;
     best.expected_sigma_um = std::numeric_limits<double>::infinity();

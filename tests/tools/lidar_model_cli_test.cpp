@@ -701,15 +701,20 @@ TEST(Errors, EachNamesTheOptionInOneLineWithStatus2) {
 TEST(Errors, OutOfRangeMessagesSpeakTheOptionsUnit) {
     const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
         {{"efficiency", "--q-um", "600000"},
-         "--q-um: q = 600000 um is out of range: must be finite and in (-500000, 500000) um"},
+         "--q-um: q_um = 600000 um is out of range: must be finite and in (-500000, 500000) um"},
         {{"efficiency", "--focal-length-m", "0.1", "--q-um", "60000", "--z-m", "50"},
-         "--q-um: q = 60000 um is out of range: must be finite and in (-50000, 50000) um"},
+         "--q-um: q_um = 60000 um is out of range: must be finite and in (-50000, 50000) um"},
         {{"efficiency", "--fiber-dx-um", "2e6"},
-         "--fiber-dx-um: fiber_dx = 2000000 um is out of range: must be finite and in "
+         "--fiber-dx-um: fiber_dx_um = 2000000 um is out of range: must be finite and in "
          "[-1000000, 1000000] um"},
         {{"efficiency", "--offset-y-um", "-1e9"},
-         "--offset-y-um: offset_y = -1000000000 um is out of range: must be finite and in "
+         "--offset-y-um: offset_y_um = -1000000000 um is out of range: must be finite and in "
          "[-100000000, 100000000] um"},
+        {{"plan", "--budget-shots", "1000", "--q-max-um", "-3000"},
+         "--q-max-um: q_max_um = -3000 um is out of range: must be > q_min and |q| < f/2"},
+        {{"plan", "--budget-shots", "1000", "--wavelength-nm", "100"},
+         "--wavelength-nm: wavelength_nm = 100 nm is out of range: must be finite and in "
+         "[200, 2200] nm"},
     };
     for (const auto& [args, line] : cases) {
         const ToolRun r = run_tool(args);

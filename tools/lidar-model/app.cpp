@@ -222,9 +222,8 @@ int run(std::span<const std::string_view> args, std::FILE* out, std::FILE* err) 
         // An option in another unit than the model's (um, nm) gets the message in its unit.
         const ScaledParameter* scaled = scaled_parameter(e.parameter());
         print_error(err, subject,
-                    scaled != nullptr && scaled->option == subject
-                        ? message_in_unit(e, e.parameter(), scaled->scale, scaled->unit)
-                        : std::string(e.what()));
+                    scaled != nullptr && scaled->option == subject ? message_in_unit(e, *scaled)
+                                                                   : std::string(e.what()));
         return kExitUsage;
     } catch (const model::FocusInputError& e) {
         // The commands check their input up front; this names the command, not an option.

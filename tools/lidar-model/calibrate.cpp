@@ -77,8 +77,7 @@ std::vector<Target> targets_of(const model::FocusInstrument& instrument, double 
         } catch (const model::ParameterError& e) {
             // The given q was typed in um: say it in um.
             const ScaledParameter* p = scaled_parameter(e.parameter());
-            t.error =
-                p != nullptr ? message_in_unit(e, "target_q_um", p->scale, p->unit) : e.what();
+            t.error = p != nullptr ? message_in_unit(e, *p) : e.what();
         } catch (const model::FocusInputError& e) {
             t.error = e.what();
         }

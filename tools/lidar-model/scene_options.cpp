@@ -1,5 +1,6 @@
 #include "scene_options.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <initializer_list>
@@ -26,8 +27,7 @@ auto named(Make&& make, Spelling spelling) {
         for (const auto& [fragment, option] : spelling) {
             if (e.parameter().find(fragment) != std::string::npos) {
                 if (const ScaledParameter* p = scaled_parameter(e.parameter())) {
-                    throw UsageError(std::string(option),
-                                     message_in_unit(e, e.parameter(), p->scale, p->unit));
+                    throw UsageError(std::string(option), message_in_unit(e, *p));
                 }
                 throw UsageError(std::string(option), e.what());
             }
@@ -60,8 +60,8 @@ std::vector<std::string_view> split(std::string_view text, char separator) {
 }
 
 // --aerosol: "KIND:BASE:TOP:EDGE:EXTINCTION:RATIO;..." or "none"; KIND as the
-// configuration's [[atmosphere.layer]] kind. Only the form is checked
-// here; the ranges are the Atmosphere's.
+// configuration's [[atmosphere.layer]] kind. Only the form is checked here; the ranges are
+// the Atmosphere's.
 std::vector<model::AerosolLayer> aerosol_layers(std::string_view option, std::string_view text) {
     if (text == "none") return {};
     std::vector<model::AerosolLayer> layers;
@@ -156,10 +156,12 @@ std::string range_in_unit(const std::string& allowed, double scale, std::string_
     }
 }
 
-std::string message_in_unit(const model::ParameterError& e, std::string_view name, double scale,
-                            std::string_view unit) {
-    return std::string(name) + " = " + in_unit(scale * e.value()) + " " + std::string(unit) +
-           " is out of range: must be " + range_in_unit(e.allowed(), scale, unit);
+std::string message_in_unit(const model::ParameterError& e, const ScaledParameter& scaled) {
+    std::string name(scaled.option.substr(2));  // --q-um: q_um
+    std::replace(name.begin(), name.end(), '-', '_');
+    const std::string unit(scaled.unit);
+    return name + " = " + in_unit(scaled.scale * e.value()) + " " + unit +
+           " is out of range: must be " + range_in_unit(e.allowed(), scaled.scale, unit);
 }
 
 Optics optics_of(const ParsedOptions& options) {

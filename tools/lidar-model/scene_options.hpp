@@ -146,11 +146,12 @@ inline constexpr std::array kScaledParameters{
 [[nodiscard]] std::string range_in_unit(const std::string& allowed, double scale,
                                         std::string_view unit);
 
-/// A ParameterError's message in an option's unit: "NAME = VALUE UNIT is out of range:
-/// must be ALLOWED", with a range "finite and in [LO, HI]" rescaled and given the unit
-/// (other conditions, such as "|q| < f/2", as the model states them).
-[[nodiscard]] std::string message_in_unit(const model::ParameterError& e, std::string_view name,
-                                          double scale, std::string_view unit);
+/// A ParameterError's message in the unit of the option that gives the parameter: "NAME =
+/// VALUE UNIT is out of range: must be ALLOWED", NAME the option's quantity (q_um for
+/// --q-um), a range "finite and in [LO, HI]" rescaled and given the unit (other conditions,
+/// such as "|q| < f/2", as the model states them).
+[[nodiscard]] std::string message_in_unit(const model::ParameterError& e,
+                                          const ScaledParameter& scaled);
 
 /// The scaling of `parameter`, or nullptr when options give it in the model's unit.
 [[nodiscard]] const ScaledParameter* scaled_parameter(std::string_view parameter) noexcept;
