@@ -25,9 +25,16 @@ std::string_view to_string(TargetMode mode) noexcept {
         case TargetMode::dynamic_range:
             return "dynamic-range";
         case TargetMode::given_q:
-            return "q";
+            return "given-q";
     }
     return "unknown";
+}
+
+std::optional<TargetMode> parse_target_mode(std::string_view name) noexcept {
+    for (const TargetMode mode : kTargetModes) {
+        if (to_string(mode) == name) return mode;
+    }
+    return std::nullopt;
 }
 
 namespace {
@@ -202,7 +209,7 @@ void PlanOptions::validate() const {
                 ") and <= 1e12");
     require(std::isfinite(q_min_m), "plan.q_min_m", q_min_m, "finite");
     require(std::isfinite(q_max_m) && q_max_m > q_min_m, "plan.q_max_m", q_max_m,
-            "finite and > q_min_m = " + detail::shortest(q_min_m));
+            "finite and > q_min");
     const double span = q_max_m - q_min_m;
     // The planner's cost grows with the candidates; the configuration allows at most 200,
     // the command line more for studies.
@@ -218,9 +225,9 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     const double f = scene.optics().receiver().focal_length_m();
     o.validate();
     require(std::abs(o.q_min_m) < 0.5 * f, "plan.q_min_m", o.q_min_m,
-            "|q| < f/2 = " + detail::shortest(0.5 * f) + " m");
+            "|q| < f/2");
     require(std::abs(o.q_max_m) < 0.5 * f, "plan.q_max_m", o.q_max_m,
-            "|q| < f/2 = " + detail::shortest(0.5 * f) + " m");
+            "|q| < f/2");
 
     const ExpectedFisher fisher(scene, o.sign);
     std::vector<double> cand_q;
@@ -230,7 +237,7 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     for (const double q : cand_q) shapes.push_back(fisher.shape(q));
     const std::size_t C = cand_q.size();
     require(C >= 2, "plan.q_step_m", o.q_step_m,
-            "small enough for at least two candidates in [q_min_m, q_max_m]");
+            "small enough for at least two candidates in [q_min, q_max]");
 
     FocusPlan best;
     best.expected_sigma_um = std::numeric_limits<double>::infinity();
@@ -343,7 +350,7 @@ OperatingPoint operating_point(const Scene& optics, double s0_um, int sign,
             break;
         case TargetMode::given_q:
             require(std::abs(r.q_m) < 0.5 * f, "target.q_m", r.q_m,
-                    "|q| < f/2 = " + detail::shortest(0.5 * f) + " m");
+                    "|q| < f/2");
             out.q_m = r.q_m;
             break;
         case TargetMode::max_capture: {

@@ -94,13 +94,13 @@ TEST(PlanOptionsValidate, EachRuleNamesItsFieldAndRange) {
         {"q_min NaN", [](PlanOptions& o) { o.q_min_m = kNaN; }, "plan.q_min_m", "finite"},
         {"q_max inf", [](PlanOptions& o) { o.q_max_m = kInf; }, "plan.q_max_m", "finite"},
         {"q_max at q_min", [](PlanOptions& o) { o.q_max_m = o.q_min_m; }, "plan.q_max_m",
-         "> q_min_m"},
+         "> q_min"},
         {"q_max below q_min",
          [](PlanOptions& o) {
              o.q_min_m = 1e-3;
              o.q_max_m = -1e-3;
          },
-         "plan.q_max_m", "> q_min_m"},
+         "plan.q_max_m", "> q_min"},
         {"q_step 0", [](PlanOptions& o) { o.q_step_m = 0.0; }, "plan.q_step_m",
          "2 to 10001 candidates"},
         {"q_step negative", [](PlanOptions& o) { o.q_step_m = -1e-4; }, "plan.q_step_m",

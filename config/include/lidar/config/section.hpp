@@ -17,6 +17,7 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -105,13 +106,19 @@ class Section {
     // One of `names`; required when `def` is empty.
     template <class E>
     E choice(std::string_view key, std::optional<E> def, Names<E> names) {
+        return choice(key, def,
+                      std::span<const std::pair<std::string_view, E>>(names.begin(), names.size()));
+    }
+    template <class E>
+    E choice(std::string_view key, std::optional<E> def,
+             std::span<const std::pair<std::string_view, E>> names) {
         std::vector<std::string_view> allowed;
         std::optional<std::size_t> def_index;
         for (const auto& [name, value] : names) {
             if (def && value == *def && !def_index) def_index = allowed.size();
             allowed.push_back(name);
         }
-        return (names.begin() + choice_index(key, def_index, allowed))->second;
+        return names[choice_index(key, def_index, allowed)].second;
     }
     // The index in `names` of the key's value; required when `def` is empty.
     std::size_t choice_index(std::string_view key, std::optional<std::size_t> def,
