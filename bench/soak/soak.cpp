@@ -374,7 +374,7 @@ class Soak {
              }},
             {"disk delay", 2, [&] {
                  json::object p;
-                 p["s"] = chance(0.5) ? 0.0 : uniform(0.0, 2.0);
+                 p["delay_s"] = chance(0.5) ? 0.0 : uniform(0.0, 2.0);
                  sim("set_disk_delay", p);
              }},
             {"disk full toggle", 2, [&] {
@@ -547,7 +547,7 @@ class Soak {
         none["fault"] = "none";
         sim("digitizer_fault", none);
         json::object no_delay;
-        no_delay["s"] = 0.0;
+        no_delay["delay_s"] = 0.0;
         sim("set_disk_delay", no_delay);
         call("stage.halt", {});
         call("focus.cancel", {});

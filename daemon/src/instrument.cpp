@@ -55,7 +55,7 @@ json::object to_json(const CalibrationRecord& r, json::storage_ptr sp) {
     o["positions_um"] = json::value_from(r.positions_um, o.storage());
     o["shots_per_position"] = r.shots_per_position;
     o["duration_s"] = r.duration_s;
-    o["stage_position_um"] = r.stage_position_um;
+    o["position_um"] = r.stage_position_um;
     return o;
 }
 

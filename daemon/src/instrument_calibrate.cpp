@@ -253,7 +253,7 @@ void Instrument::calibration_fit() {
                     .count();
             r["time"] = now_iso();
             r["target"] = target_name(op_->target);
-            r["stage_position_um"] = optional_number(dev_->stage->snapshot(Axis::z).position_um);
+            r["position_um"] = optional_number(dev_->stage->snapshot(Axis::z).position_um);
             // Rejected fits are part of the history too (with no target).
             CalibrationRecord rec;
             rec.time_iso = now_iso();

@@ -88,7 +88,7 @@ void Instrument::finish_motion(std::uint64_t id, const drivers::MoveDone& d) {
     p["operation"] = id;
     p["axis"] = drivers::to_string(d.axis);
     p["kind"] = d.kind == drivers::MotionKind::home ? "home" : "move";
-    p["target_um"] = d.target_um;
+    p["target_position_um"] = d.target_um;
     p["position_um"] = optional_number(d.position_um);
     p["ok"] = d.result.ok();
     p["error"] = d.result.ok() ? json::value(nullptr) : json::value(error_json(d.result.error()));

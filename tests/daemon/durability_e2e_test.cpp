@@ -63,7 +63,7 @@ TEST(Durability, ACalibrationReportedDoneSurvivesKillNine) {
         ASSERT_TRUE(c.connected()) << d.log();
         prepare(c);
         json::object slow;
-        slow["s"] = 3.0;  // every write waits 3 s first: an SD card's fsync on a bad day
+        slow["delay_s"] = 3.0;  // every write waits 3 s first: an SD card's fsync on a bad day
         ASSERT_TRUE(sim_action(c, "set_disk_delay", slow));
         const auto id = operation_of(c.call("focus.calibrate", small_calibration()));
         const auto done = c.wait_note("operation.done", id, 120s);
@@ -90,7 +90,7 @@ TEST(Durability, ACalibrationBeingSavedIsNotFailedByALateInterlock) {
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
     json::object slow;
-    slow["s"] = 2.0;  // every write waits 2 s: the window in which the record is saved
+    slow["delay_s"] = 2.0;  // every write waits 2 s: the window in which the record is saved
     ASSERT_TRUE(sim_action(c, "set_disk_delay", slow));
     const auto id = operation_of(c.call("focus.calibrate", small_calibration()));
     // The scan is measured (the fit or the target move ran) and a write waits: the record's.

@@ -268,7 +268,7 @@ inline void prepare(Client& c) {
     ASSERT_TRUE(c.call("laser.arm").contains("result"));
 }
 
-// sim.control stage_fault on the first axis; `extra` adds parameters (e.g. "um").
+// sim.control stage_fault on the first axis; `extra` adds parameters (e.g. "slip_um").
 inline bool inject_stage_fault(Client& c, std::string_view fault, json::object extra = {}) {
     extra["action"] = "stage_fault";
     extra["fault"] = fault;

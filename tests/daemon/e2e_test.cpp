@@ -327,7 +327,7 @@ TEST(Daemon, ASlowDiskHoldsUpNeitherTheApiNorTheWatchdog) {
     ASSERT_TRUE(c.connected()) << d.log();
     json::object slow;
     slow["action"] = "set_disk_delay";
-    slow["s"] = 2.5;
+    slow["delay_s"] = 2.5;
     ASSERT_TRUE(c.call("sim.control", slow).contains("result"));
     prepare(c);  // homing queues a write of the stage reference
     // The write waits on the disk thread: the loop answers meanwhile, and past the watchdog's
@@ -386,7 +386,7 @@ TEST(Daemon, AStalledEventLoopStopsTheTrainAndLatchesAFault) {
     st["action"] = "status";
     json::object stall;
     stall["action"] = "stall_loop";
-    stall["ms"] = 2500;
+    stall["duration_ms"] = 2500;
     ASSERT_TRUE(c.call("sim.control", stall, 10s).contains("result"));
     const auto a = result(c.call("sim.control", st));
     std::this_thread::sleep_for(300ms);
@@ -420,7 +420,7 @@ TEST(Daemon, TheMonitorRunsDitherCyclesAndRaisesADriftAlarm) {
     // The fiber slips 400 um on the next move (lost steps the controller cannot see): the
     // monitor's s0 drifts by about ten of its cycle sigmas and the drift alarm is raised.
     json::object slip;
-    slip["um"] = 400.0;
+    slip["slip_um"] = 400.0;
     ASSERT_TRUE(inject_stage_fault(c, "lost-steps", slip));
     const auto alarm = c.wait_note("monitor.alarm", std::nullopt, 90s);
     ASSERT_TRUE(alarm) << json::serialize(result(c.call("monitor.get"))) << d.log();

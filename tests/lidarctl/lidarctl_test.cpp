@@ -23,7 +23,7 @@ json::value canned_calibration() {
         "chi2_per_dof":1.02,"target":"max-capture","target_q_um":50.0,
         "target_position_um":1284.5,"positions_um":[1000.0,1100.0,1200.0],
         "shots_per_position":50,"duration_s":42.0,"time":"2024-05-01T12:00:00Z",
-        "stage_position_um":1284.5})");
+        "position_um":1284.5})");
 }
 
 json::value canned_status() {
@@ -84,9 +84,9 @@ TEST(LidarctlStatus, JsonPrintsTheResultAsReceived) {
 }
 
 TEST(LidarctlStage, MoveWaitsForItsMoveDone) {
-    const json::value done = parse(R"({"operation":7,"axis":"z","kind":"move","target_um":1200.0,
+    const json::value done = parse(R"({"operation":7,"axis":"z","kind":"move","target_position_um":1200.0,
         "position_um":1200.25,"ok":true,"error":null,"null_move":false})");
-    const json::value other = parse(R"({"operation":6,"axis":"z","kind":"move","target_um":5.0,
+    const json::value other = parse(R"({"operation":6,"axis":"z","kind":"move","target_position_um":5.0,
         "position_um":5.0,"ok":false,"error":{"message":"x","category":"c","code":1},
         "null_move":false})");
     FakeServer server({
@@ -115,7 +115,7 @@ TEST(LidarctlStage, MoveWaitsForItsMoveDone) {
 }
 
 TEST(LidarctlStage, FailedMoveExitsOneWithTheDriverError) {
-    const json::value done = parse(R"({"operation":8,"axis":"z","kind":"move","target_um":-50.0,
+    const json::value done = parse(R"({"operation":8,"axis":"z","kind":"move","target_position_um":-50.0,
         "position_um":10.0,"ok":false,"null_move":false,
         "error":{"message":"axis z: stalled at 10 um","category":"lidar.driver","code":6}})");
     FakeServer server({

@@ -98,17 +98,6 @@ NOT_QUANTITIES = {
 # name it becomes; docs/GLOSSARY.md "Pending renames" says where. When a rename lands,
 # remove its entry: this check fails for a PENDING name that is no longer used.
 PENDING = {
-    # API calibration result (instrument.cpp to_json and the rejected-fit result)
-    "stage_position_um": "position_um",
-    # API stage.move_done (instrument.cpp), and lidarctl app.cpp that reads it
-    "target_um": "target_position_um",
-    # config [sim.truth] (config.cpp read_truth, default.toml, examples) and status.get
-    "fiber_dx_m": "fiber_dx_um",
-    "fiber_dy_m": "fiber_dy_um",
-    # API sim.control parameters (instrument.cpp)
-    "um": "slip_um",
-    "s": "delay_s",
-    "ms": "duration_ms",
     # lidarctl's command list (app.cpp kCommands), until it shows the new names
     "rate": "rate_hz",
     "positions": "positions_um",

@@ -387,7 +387,7 @@ int finish_move(Context& c, const json::value& done) {
     if (text(member(done, "kind")) == "home") {
         line += " (homed)";
     } else {
-        line += " (target " + num(member(done, "target_um"), 3) + " um)";
+        line += " (target " + num(member(done, "target_position_um"), 3) + " um)";
     }
     if (truthy(member(done, "null_move"))) line += ", already there";
     print_line(c.out, line);

@@ -67,8 +67,8 @@ void SimBackend::register_methods(proto::MethodRegistry& registry, HostFaults ho
                                   {"status", "set_inhibit", "stage_fault", "digitizer_fault",
                                    "set_disk_delay", "set_disk_full", "stall_loop"},
                                   param::required),
-                    param::boolean("value"), param::string("fault"), param::number("um"),
-                    param::number_in("s", 0.0, 60.0), param::number("ms")}},
+                    param::boolean("value"), param::string("fault"), param::number("slip_um"),
+                    param::number_in("delay_s", 0.0, 60.0), param::number("duration_ms")}},
         proto::at_once([this](const json::object& params, const proto::CallContext& /*ctx*/) {
             return control(params);
         }));
@@ -78,8 +78,8 @@ void SimBackend::describe(json::object& status) const {
     // The simulator's hidden truth, shown so that a dry run can be judged.
     json::object truth(5, status.storage());
     truth["s0_um"] = s_.truth.s0_um;
-    truth["fiber_dx_m"] = s_.truth.fiber_dx_m;
-    truth["fiber_dy_m"] = s_.truth.fiber_dy_m;
+    truth["fiber_dx_um"] = s_.truth.fiber_dx_m * 1e6;
+    truth["fiber_dy_um"] = s_.truth.fiber_dy_m * 1e6;
     truth["tilt_x_rad"] = s_.truth.tilt_x_rad;
     truth["tilt_y_rad"] = s_.truth.tilt_y_rad;
     status["sim_truth"] = std::move(truth);
@@ -151,7 +151,7 @@ proto::Result<json::object> SimBackend::stage_fault(const json::object& params) 
     } else if (f == "repair") {
         mech->inject(MechanismFault::repair);
     } else if (f == "lost-steps") {
-        const auto* um = params.if_contains("um");  // slip of the next move, default 50 um
+        const auto* um = params.if_contains("slip_um");  // of the next move, default 50 um
         mech->inject(MechanismFault::lost_steps,
                      um && um->is_number() ? um->to_number<double>() : 50.0);
     } else {
@@ -186,9 +186,9 @@ proto::Result<json::object> SimBackend::host_fault(const std::string& action,
     if (action == "set_disk_delay") {
         // A slow disk: every state or profile write waits this long first (on the disk
         // thread), so that tests can prove that writes do not hold up the loop.
-        const auto* v = params.if_contains("s");
+        const auto* v = params.if_contains("delay_s");
         if (!v || !v->is_number() || v->to_number<double>() < 0.0 || v->to_number<double>() > 60.0)
-            return invalid("parameter 's' (0 to 60 seconds) is required");
+            return invalid("parameter 'delay_s' (0 to 60 seconds) is required");
         if (host_.set_disk_delay) host_.set_disk_delay(v->to_number<double>());
     } else if (action == "set_disk_full") {
         // A full disk: every write fails with ENOSPC until this is set false again.
@@ -198,8 +198,8 @@ proto::Result<json::object> SimBackend::host_fault(const std::string& action,
     } else {
         // Blocks the event loop on purpose, so that tests can prove that the watchdog
         // thread stops the laser and the stage when the loop stalls.
-        const auto* v = params.if_contains("ms");
-        if (!v || !v->is_number()) return invalid("parameter 'ms' (a number) is required");
+        const auto* v = params.if_contains("duration_ms");
+        if (!v || !v->is_number()) return invalid("parameter 'duration_ms' (a number) is required");
         if (host_.stall_loop)
             host_.stall_loop(
                 std::chrono::milliseconds(static_cast<std::int64_t>(v->to_number<double>())));

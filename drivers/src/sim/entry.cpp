@@ -43,8 +43,9 @@ std::shared_ptr<const BackendConfig> read_backend(config::Section& s, const Read
     auto& x = b.truth;
     x.s0_um = t.number("s0_um", x.s0_um, closed(-1e6, 1e6, "um"));
     x.sign = t.sign("sign", x.sign);
-    x.fiber_dx_m = t.number("fiber_dx_m", x.fiber_dx_m, closed(-1, 1, "m"));
-    x.fiber_dy_m = t.number("fiber_dy_m", x.fiber_dy_m, closed(-1, 1, "m"));
+    // Decentres in um, as people type lateral offsets.
+    x.fiber_dx_m = 1e-6 * t.number("fiber_dx_um", 1e6 * x.fiber_dx_m, closed(-1e6, 1e6, "um"));
+    x.fiber_dy_m = 1e-6 * t.number("fiber_dy_um", 1e6 * x.fiber_dy_m, closed(-1e6, 1e6, "um"));
     x.tilt_x_rad = t.number("tilt_x_rad", x.tilt_x_rad, closed(-0.1, 0.1, "rad"));
     x.tilt_y_rad = t.number("tilt_y_rad", x.tilt_y_rad, closed(-0.1, 0.1, "rad"));
     t.finish();
