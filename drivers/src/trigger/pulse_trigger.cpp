@@ -203,6 +203,16 @@ void PulseTrigger::recover(Done done) {
     complete(std::move(done), recover());
 }
 
+DeviceState PulseTrigger::state() const {
+    std::lock_guard lock(mutex_);
+    return state_;
+}
+
+std::optional<Error> PulseTrigger::fault() const {
+    std::lock_guard lock(mutex_);
+    return fault_;
+}
+
 void PulseTrigger::complete(Done done, Status result) {
     if (!done) return;
     post_([done = std::move(done), result = std::move(result)] { done(result); });

@@ -129,9 +129,12 @@ class PulseTrigger : public LaserTrigger {
     [[nodiscard]] TriggerStatus status() const final;
     void set_listener(Listener listener) final;
 
-    // Device: open() and recover() above, their result delivered through Post.
+    // Device: open() and recover() above, their result delivered through Post; state() and
+    // fault() from status().
     void open(Done done) final;
     void recover(Done done) final;
+    [[nodiscard]] DeviceState state() const final;
+    [[nodiscard]] std::optional<Error> fault() const final;
 
     // A file descriptor (valid for this object's whole life) that becomes readable when the
     // trigger sees the inhibit input change; read 8 bytes to reset it, then ask status().
