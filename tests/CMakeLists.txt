@@ -96,6 +96,7 @@ add_subdirectory(lidarctl)
 add_subdirectory(systemd)
 add_subdirectory(vocabulary)
 add_subdirectory(tiers)
+add_subdirectory(sizes)
 
 # The focus estimator's acceptance on seeded simulations (docs/CALIBRATION.md): a program
 # that prints its tables and fails when a criterion does not hold.

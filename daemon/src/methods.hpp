@@ -3,7 +3,7 @@
 // may call it, how it completes, its summary and its typed parameters, and bound to the
 // member function of the server or the instrument that does its work. main() fills the
 // server's registry with register_methods; tests/daemon compares that registry with API.md,
-// tests/lidarctl with lidarctl's commands. docs/ARCHITECTURE-methods.md: adding a method.
+// tests/lidarctl with lidarctl's commands. docs/ARCHITECTURE.md: adding a method.
 #include <lidar/config/config.hpp>
 #include <lidar/proto/registry.hpp>
 

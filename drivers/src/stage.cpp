@@ -1,4 +1,6 @@
 // FocusStage: motion semantics above the axis controllers (see stage.hpp for the rules).
+// size-exception: the axis worker and the stage around it share one private class; splitting
+// the worker into a file of its own is the next change here.
 //
 // Each axis has one worker thread. It owns the AxisController (all blocking calls
 // happen there), runs one command at a time and polls the controller between commands,

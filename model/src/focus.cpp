@@ -1,4 +1,6 @@
 // Focus estimator (lidar/model/focus.hpp; method in docs/CALIBRATION.md).
+// size-exception: the estimator and its shape model in one file until the lateral fit of
+// focus.align (the next issue) takes the shared parts (windows, shapes, nuisance) out.
 
 #include "lidar/model/focus.hpp"
 
@@ -117,6 +119,7 @@ double ShapeModel::max_abs_q_m() const noexcept {
     return 0.5 * instrument_.optics.receiver().focal_length_m() * (1.0 - 1e-9);
 }
 
+// size-exception: one rule switch over the three quadratures, a line over the limit.
 bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
                        std::uint64_t& evaluations) const {
     if (!(std::abs(q_m) < max_abs_q_m())) return false;
@@ -673,6 +676,8 @@ void FocusOptions::validate() const {
     if (!(max_sigma_um > 0.0)) option_error("max_sigma_um", max_sigma_um, "> 0 um");
 }
 
+// size-exception: one estimator (windows, grid search, refinement, sigma, verdict) that
+// shares its state throughout; to be cut into stages with the lateral fit of focus.align.
 FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profiles,
                    const FocusOptions& options) {
     validate(inst, profiles, options);

@@ -1,3 +1,5 @@
+// size-exception: the command table with the printers of its results; the printers move to
+// a file of their own with the option renames still pending in docs/GLOSSARY.md.
 // lidarctl's commands (app.hpp): the command table (commands.hpp), the parameters each
 // command sends, how long operations are awaited and how results are printed.
 #include "app.hpp"
