@@ -268,7 +268,7 @@ TEST(LidarctlErrors, MissingSocketExitsTwoNamingIt) {
 TEST(LidarctlErrors, HelpExitsZero) {
     const CtlRun r = run_lidarctl({"--help"});
     EXPECT_EQ(r.status, 0);
-    EXPECT_THAT(r.out, HasSubstr("focus calibrate [--positions A,B,C]"));
+    EXPECT_THAT(r.out, HasSubstr("focus calibrate [--positions-um A,B,C]"));
     EXPECT_THAT(r.out, HasSubstr("--no-wait"));
 }
 

@@ -98,10 +98,6 @@ NOT_QUANTITIES = {
 # name it becomes; docs/GLOSSARY.md "Pending renames" says where. When a rename lands,
 # remove its entry: this check fails for a PENDING name that is no longer used.
 PENDING = {
-    # lidarctl's command list (app.cpp kCommands), until it shows the new names
-    "rate": "rate_hz",
-    "positions": "positions_um",
-    "z": "z_m",
 }
 
 

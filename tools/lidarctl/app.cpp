@@ -490,8 +490,8 @@ int cmd_laser(Context& c) {
     return laser_command(c, c.params());
 }
 int cmd_laser_start(Context& c) {
-    if (auto r = c.option("--rate")) {
-        if (!(parse_number("--rate", *r) > 0.0)) throw UsageError("--rate: must be > 0");
+    if (auto r = c.option("--rate-hz")) {
+        if (!(parse_number("--rate-hz", *r) > 0.0)) throw UsageError("--rate-hz: must be > 0");
     }
     return laser_command(c, c.params());
 }
@@ -532,7 +532,7 @@ void check_target(const Context& c, std::optional<std::string_view> target) {
 
 int cmd_focus_calibrate(Context& c) {
     json::object p;
-    c.put(p, "--positions");
+    c.put(p, "--positions-um");
     c.put(p, "--shots");
     check_target(c, c.option("--target"));
     c.put(p, "--target");
@@ -637,7 +637,7 @@ int cmd_monitor(Context& c) {
 }
 
 int cmd_model_efficiency(Context& c) {
-    if (!c.option("--z")) throw UsageError("--z: required (ranges in metres, Z1,Z2,...)");
+    if (!c.option("--z-m")) throw UsageError("--z-m: required (ranges in metres, Z1,Z2,...)");
     const json::value r = call(c, c.params());
     if (c.json_output) {
         c.print_json(r);
@@ -770,9 +770,9 @@ constexpr auto kCommands = std::to_array<Command>({
      .summary = "stop and disarm the trigger",
      .run = cmd_laser},
     {.name = "laser start",
-     .usage = "[--rate HZ]",
+     .usage = "[--rate-hz HZ]",
      .method = "laser.start",
-     .bindings = {{{"--rate", "rate_hz", V::number}}},
+     .bindings = {{{"--rate-hz", "rate_hz", V::number}}},
      .summary = "start the pulse train",
      .run = cmd_laser_start},
     {.name = "laser stop",
@@ -787,10 +787,10 @@ constexpr auto kCommands = std::to_array<Command>({
      .summary = "acquire one profile",
      .run = cmd_acquire},
     {.name = "focus calibrate",
-     .usage = "[--positions A,B,C] [--shots N] [--target MODE] [--target-q-um Q]",
+     .usage = "[--positions-um A,B,C] [--shots N] [--target MODE] [--target-q-um Q]",
      .method = "focus.calibrate",
      .completion = Completion::operation_done,
-     .bindings = {{{"--positions", "positions_um", V::numbers},
+     .bindings = {{{"--positions-um", "positions_um", V::numbers},
                    {"--shots", "shots_per_position", V::count},
                    {"--target", "target", V::text},
                    {"--target-q-um", "target_q_um", V::number}}},
@@ -820,9 +820,9 @@ constexpr auto kCommands = std::to_array<Command>({
      .summary = "misalignment monitor",
      .run = cmd_monitor},
     {.name = "model efficiency",
-     .usage = "--z Z1,Z2,... [--q-um Q]",
+     .usage = "--z-m Z1,Z2,... [--q-um Q]",
      .method = "model.efficiency",
-     .bindings = {{{"--z", "z_m", V::numbers}, {"--q-um", "q_um", V::number}}},
+     .bindings = {{{"--z-m", "z_m", V::numbers}, {"--q-um", "q_um", V::number}}},
      .summary = "capture efficiency eta(z)",
      .run = cmd_model_efficiency},
     {.name = "events",
@@ -926,10 +926,10 @@ int run_checked(std::span<const std::string_view> args, const char* socket_from_
     }
 
     double timeout_s = kDefaultTimeoutS;
-    if (auto t = line.value("--timeout")) {
-        timeout_s = parse_number("--timeout", *t);
+    if (auto t = line.value("--timeout-s")) {
+        timeout_s = parse_number("--timeout-s", *t);
         if (!(timeout_s > 0.0) || timeout_s > 1e6)
-            throw UsageError("--timeout: must be in (0, 1e6] s");
+            throw UsageError("--timeout-s: must be in (0, 1e6] s");
     }
     Endpoint endpoint;
     if (auto s = line.value("--socket")) {

@@ -33,24 +33,6 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
     {"--q-um", "Q", "fiber offset q from the infinity focus, um"},
 });
 
-// The options that took their unit into their name (docs/GLOSSARY.md), with the name that
-// app.cpp still asks for: CommandLine files a given option under that name, so given(),
-// value() and given_names() answer as before. PENDING: once app.cpp asks for the new names
-// (its lookups, its command table and its messages), this table goes.
-constexpr auto kAppNames = std::to_array<std::pair<std::string_view, std::string_view>>({
-    {"--timeout-s", "--timeout"},
-    {"--rate-hz", "--rate"},
-    {"--positions-um", "--positions"},
-    {"--z-m", "--z"},
-});
-
-std::string_view app_name(std::string_view name) {
-    for (const auto& [now, before] : kAppNames) {
-        if (name == now) return before;
-    }
-    return name;
-}
-
 constexpr auto kGlobal = std::to_array<std::string_view>(
     {"--socket", "--tcp", "--token-file", "--json", "--no-wait", "--timeout-s", "--help"});
 
@@ -66,7 +48,7 @@ std::span<const OptionSpec> option_table() {
 
 bool is_global_option(std::string_view name) {
     return std::any_of(kGlobal.begin(), kGlobal.end(),
-                       [&](std::string_view g) { return g == name || app_name(g) == name; });
+                       [&](std::string_view g) { return g == name; });
 }
 
 CommandLine::CommandLine(std::span<const std::string_view> args) {
@@ -94,7 +76,7 @@ CommandLine::CommandLine(std::span<const std::string_view> args) {
         const auto spec = std::find_if(kOptions.begin(), kOptions.end(),
                                        [&](const OptionSpec& s) { return s.name == name; });
         if (spec == kOptions.end()) throw UsageError(std::string(name) + ": unknown option");
-        if (given(app_name(name))) throw UsageError(std::string(name) + ": given more than once");
+        if (given(name)) throw UsageError(std::string(name) + ": given more than once");
         std::string_view value;
         if (spec->value_name.empty()) {
             if (inline_value) throw UsageError(std::string(name) + ": takes no value");
@@ -106,7 +88,7 @@ CommandLine::CommandLine(std::span<const std::string_view> args) {
             throw UsageError(std::string(name) + ": needs a value (" +
                              std::string(spec->value_name) + ")");
         }
-        options_.emplace_back(app_name(name), value);
+        options_.emplace_back(name, value);
     }
 }
 
