@@ -224,17 +224,14 @@ TEST(LidarctlErrors, UsageErrorsExitTwoWithoutConnecting) {
         {{"stage", "move", "12x"}, "POS_UM: '12x' is not a number"},
         {{"stage", "move"}, "usage: lidarctl stage move POS_UM"},
         {{"stage", "move", "1", "2"}, "usage: lidarctl stage move POS_UM"},
-        // The messages that app.cpp words still name the options without their unit
-        // (--rate, --positions, --z, --timeout): checked here only after the name, until
-        // app.cpp is renamed too (options.cpp, kAppNames).
-        {{"status", "--rate-hz", "5"}, ": not an option of 'status'"},
+        {{"status", "--rate-hz", "5"}, "--rate-hz: not an option of 'status'"},
         {{"acquire", "--shots", "0"}, "--shots: '0' is not a whole number >= 1"},
-        {{"focus", "calibrate", "--positions-um", "1,,2"}, ": empty item"},
+        {{"focus", "calibrate", "--positions-um", "1,,2"}, "--positions-um: empty item"},
         {{"focus", "set-target", "best"}, "focus target 'best' is not one of"},
         {{"focus", "set-target", "given-q"}, "--target-q-um: required by the given-q target"},
-        {{"model", "efficiency"}, ": required (ranges in metres"},
+        {{"model", "efficiency"}, "--z-m: required (ranges in metres"},
         {{"stage", "halt", "--axis"}, "--axis: needs a value"},
-        {{"--timeout-s", "-1", "status"}, ": must be in (0, 1e6] s"},
+        {{"--timeout-s", "-1", "status"}, "--timeout-s: must be in (0, 1e6] s"},
         // The names without a unit are gone.
         {{"laser", "start", "--rate", "5"}, "--rate: unknown option"},
         {{"focus", "calibrate", "--positions", "1,2"}, "--positions: unknown option"},
