@@ -81,17 +81,7 @@ inline bool operation_needs_position(OperationKind kind) {
 }
 
 inline std::string_view target_name(model::TargetMode m) {
-    switch (m) {
-        case model::TargetMode::infinity:
-            return "infinity";
-        case model::TargetMode::max_capture:
-            return "max-capture";
-        case model::TargetMode::dynamic_range:
-            return "dynamic-range";
-        case model::TargetMode::given_q:
-            return "given-q";
-    }
-    return "infinity";
+    return model::to_string(m);  // the model's one table of the names
 }
 
 inline json::object laser_json(const drivers::TriggerStatus& t) {

@@ -32,16 +32,16 @@ using proto::MethodRegistry;
 
 constexpr std::int64_t kMaxShots = 10'000'000;
 
+// The focus target modes, as the model spells them (one table: model::kTargetModes).
 std::vector<std::string> target_names() {
-    return {"infinity", "max-capture", "dynamic-range", "given-q"};
+    std::vector<std::string> names;
+    for (const model::TargetMode m : model::kTargetModes) names.emplace_back(model::to_string(m));
+    return names;
 }
 
 // A name that target_names() lists, as the registry has checked.
 model::TargetMode parse_target(const std::string& s) {
-    if (s == "max-capture") return model::TargetMode::max_capture;
-    if (s == "dynamic-range") return model::TargetMode::dynamic_range;
-    if (s == "given-q") return model::TargetMode::given_q;
-    return model::TargetMode::infinity;
+    return model::parse_target_mode(s).value_or(model::TargetMode::infinity);
 }
 
 // The stage axis a method acts on: "z" unless given.
