@@ -386,6 +386,9 @@ TEST(Daemon, AStalledEventLoopStopsTheTrainAndLatchesAFault) {
     st["action"] = "status";
     json::object stall;
     stall["action"] = "stall_loop";
+    // A stall that would never end is refused before it blocks anything.
+    stall["duration_ms"] = 1e308;
+    EXPECT_EQ(error_code(c.call("sim.control", stall)), -32602);
     stall["duration_ms"] = 2500;
     ASSERT_TRUE(c.call("sim.control", stall, 10s).contains("result"));
     const auto a = result(c.call("sim.control", st));
