@@ -704,10 +704,13 @@ class FocusStage::AxisWorker {
         if (!caps_.can_home)
             return fail(err(errc::not_supported, c_->describe() + " cannot home; use sync"));
         if (Status st = check_ready(); !st) return fail(st.error());
+        bool homed_before = false;
         if (auto rb = poll(); !rb) {
             return fail(rb.error());
         } else if (!rb->ready) {
             return fail(err(errc::faulted, "controller not ready (disabled, or not powered)"));
+        } else {
+            homed_before = rb->homed;
         }
         distrust("homing");
         update([](AxisSnapshot& s) { s.homing = true; });
@@ -746,9 +749,12 @@ class FocusStage::AxisWorker {
                 latch_fault(e, false);
                 return fail(e);
             }
-            seen_busy = seen_busy || rb->busy;
             // Homing counts only once the controller was seen working on it: a command it
-            // ignored must not restore trust through a homed flag left from earlier.
+            // ignored must not restore trust through a homed flag left from earlier. A
+            // homed flag that was clear before the command and is set now is the
+            // controller's own word that it homed, even when the whole run fell between
+            // two polls (a carriage next to its switch, a fast simulated clock).
+            seen_busy = seen_busy || rb->busy || (!homed_before && rb->homed);
             if (!seen_busy && Clock::now() - started > s_.stall_time) {
                 (void)c_->stop();
                 return fail(err(errc::timeout, fmt::format("homing did not start within {} ms",

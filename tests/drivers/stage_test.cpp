@@ -567,6 +567,10 @@ class HookedAxis final : public AxisController {
             lose_on_idle_read = false;
         }
         if (rb && always_homed) rb->homed = true;
+        if (rb && homed_at_once) {
+            rb->busy = false;  // the whole run fell between two polls
+            rb->homed = true;
+        }
         return rb;
     }
     Status start_move(double t) override {
@@ -585,6 +589,10 @@ class HookedAxis final : public AxisController {
     }
     Status start_home() override {
         ++homes;
+        if (home_between_polls) {
+            homed_at_once = true;
+            return {};
+        }
         return ignore_home ? Status{} : inner_.start_home();
     }
     Status set_position(double p) override { return inner_.set_position(p); }
@@ -599,6 +607,8 @@ class HookedAxis final : public AxisController {
     std::atomic<bool> lose_on_idle_read{false};
     std::atomic<bool> ignore_home{false};
     std::atomic<bool> always_homed{false};
+    std::atomic<bool> home_between_polls{false};  // start_home() completes before the next read
+    std::atomic<bool> homed_at_once{false};
     double overshoot_um = 0.0;
 
   private:
@@ -691,6 +701,14 @@ TEST(FocusStageReview, AHomeCommandTheControllerIgnoresDoesNotRestoreTrust) {
     ASSERT_FALSE(d.result.ok());
     EXPECT_EQ(d.result.error().code, errc::timeout);
     EXPECT_FALSE(rig.stage->snapshot(Axis::z).trusted);
+}
+
+TEST(FocusStageReview, AHomeThatEndsBeforeTheFirstPollRestoresTrust) {
+    HookedRig rig;
+    rig.axis->home_between_polls = true;  // homed was clear before the command, set after it
+    const MoveDone d = rig.done.wait_for(rig.stage->home(Axis::z, rig.done.handler()));
+    ASSERT_TRUE(d.result.ok()) << d.result.error().describe();
+    EXPECT_TRUE(rig.stage->snapshot(Axis::z).trusted);
 }
 
 TEST(FocusStageReview, APositionJumpAtRestIsDistrusted) {
