@@ -159,8 +159,120 @@ class ExpectedFisher {
         return info > 0.0 ? 1.0 / std::sqrt(info) : std::numeric_limits<double>::infinity();
     }
 
+    // One candidate's share of the information at one shot count per position (the
+    // planner's designs): per bin, the terms that couple it with the other positions
+    // through the eliminated G_j (w H^2, w H dmu/ds0, w H dmu/da), and its own sums.
+    struct Terms {
+        std::vector<double> w_hh;  // enters the G_j pivot
+        std::vector<double> w_hs;  // couples G_j with s0
+        std::vector<double> w_ha;  // couples G_j with this position's a_k
+        double ss = 0.0;           // sum_j w (dmu/ds0)^2
+        double sa = 0.0;           // sum_j w (dmu/ds0)(dmu/da)
+        double aa = 0.0;           // sum_j w (dmu/da)^2
+    };
+
+    // The terms of `shape` when every position takes `shots` shots: the same model, weights
+    // and skipped bins as sigma_um() with equal shots (G_j = G1_j N, a_k = 1).
+    [[nodiscard]] Terms terms(const Shape& shape, std::uint64_t shots) const {
+        const std::size_t J = bins_.size();
+        Terms t{std::vector<double>(J, 0.0), std::vector<double>(J, 0.0),
+                std::vector<double>(J, 0.0)};
+        const double n = static_cast<double>(shots);
+        Response resp;
+        double b = 0.0;
+        double scale = 0.0;      // G_j / G1_j
+        double var_fixed = 0.0;  // analog: the variance's part without photoelectrons
+        double var_pe = 0.0;     // analog: its factor of the photoelectrons
+        if (poisson_) {
+            const auto& det = std::get<PhotonCountingDetector>(scene_.detector());
+            scale = n;
+            b = bg_pe_ * n;
+            resp.dead_time_c = det.dead_time_s / (n * scene_.sampling().sample_interval_s());
+        } else {
+            const auto& det = std::get<AnalogDetector>(scene_.detector());
+            const double lsb = det.input_range_mV / std::ldexp(1.0, static_cast<int>(det.adc_bits));
+            scale = det.mV_per_photoelectron;
+            b = det.offset_mV + det.mV_per_photoelectron * bg_pe_;
+            var_fixed = (det.noise_rms_mV * det.noise_rms_mV + lsb * lsb / 12.0) / n;
+            var_pe = det.mV_per_photoelectron * det.mV_per_photoelectron *
+                     det.excess_noise_factor / n;
+        }
+        for (std::size_t j = 0; j < J; ++j) {
+            const double h = shape.h[j];
+            const double g = g1_[j] * scale;
+            const double mu = h * g + b;
+            const double var =
+                poisson_ ? resp.phi(mu) : var_fixed + var_pe * (h * g1_[j] + bg_pe_);
+            if (!(var > 1e-12)) continue;  // as in the general elimination: carries nothing
+            const double dphi = resp.phi_prime(mu);
+            const double w = dphi * dphi / var;
+            const double ds = g * shape.dh_ds[j];  // dmu/ds0
+            const double da = h * g;               // dmu/da_k
+            t.w_hh[j] = w * h * h;
+            t.w_hs[j] = w * h * ds;
+            t.w_ha[j] = w * h * da;
+            t.ss += w * ds * ds;
+            t.sa += w * ds * da;
+            t.aa += w * da * da;
+        }
+        return t;
+    }
+
+    // Bound (micrometres) of the design whose positions have the terms `picked` (the
+    // first one is the reference of the a_k), all at the shot count the terms were made
+    // for. Equals sigma_um() of the same design to rounding; O(J K^2), no allocation
+    // beyond `work` (resized to K^2 once).
+    [[nodiscard]] static double sigma_um(const std::vector<const Terms*>& picked,
+                                         std::vector<double>& work) {
+        const std::size_t K = picked.size();
+        const std::size_t J = picked.front()->w_hh.size();
+        // info over (s0, a_1 .. a_{K-1}), row major K x K.
+        work.assign(K * K, 0.0);
+        double* info = work.data();
+        for (std::size_t k = 0; k < K; ++k) {
+            info[0] += picked[k]->ss;
+            if (k == 0) continue;
+            info[k] += picked[k]->sa;
+            info[k * K] += picked[k]->sa;
+            info[k * K + k] += picked[k]->aa;
+        }
+        for (std::size_t j = 0; j < J; ++j) {
+            double igg = 0.0;
+            double cs = 0.0;
+            for (std::size_t k = 0; k < K; ++k) {
+                igg += picked[k]->w_hh[j];
+                cs += picked[k]->w_hs[j];
+            }
+            if (!(igg > 0.0)) continue;
+            const double inv = 1.0 / igg;
+            info[0] -= cs * cs * inv;
+            for (std::size_t k = 1; k < K; ++k) {
+                const double ck = picked[k]->w_ha[j] * inv;
+                if (ck == 0.0) continue;
+                info[k] -= cs * ck;
+                info[k * K] -= cs * ck;
+                for (std::size_t l = 1; l < K; ++l) info[k * K + l] -= ck * picked[l]->w_ha[j];
+            }
+        }
+        // The a_k eliminated as in the general path (trailing block, last first).
+        for (std::size_t p = K; p-- > 1;) {
+            const double pivot = info[p * K + p];
+            if (!(pivot > 1e-300)) continue;
+            for (std::size_t r = 0; r < p; ++r) {
+                const double factor = info[r * K + p] / pivot;
+                for (std::size_t col = 0; col < p; ++col) info[r * K + col] -= factor * info[p * K + col];
+            }
+        }
+        const double s_info = std::max(0.0, info[0]);
+        return s_info > 0.0 ? 1.0 / std::sqrt(s_info) : std::numeric_limits<double>::infinity();
+    }
+
   private:
-    static constexpr double kTolerance = 1e-9;
+    // The shapes' tolerance (of H, absolute). The bound is a second-order quantity of H's
+    // derivative over 1 um; at 1e-7 the reference plan's bound differs from its 1e-10
+    // value by 3e-8 relative (1e-9 gives 3e-7: the adaptive rules' errors do not fall
+    // monotonically), and the 75 shapes of a plan cost a quarter of what 1e-9 costs.
+    static constexpr double kTolerance = 1e-7;
     const SignalScene& scene_;
     double sign_;
     std::vector<std::size_t> bins_;
@@ -243,15 +355,19 @@ FocusPlan plan_focus_scan(const SignalScene& scene, const PlanOptions& o) {
     best.expected_sigma_um = std::numeric_limits<double>::infinity();
     const std::size_t max_n = std::min<std::size_t>(
         o.max_positions, static_cast<std::size_t>(o.budget_shots / o.min_shots));
+    std::vector<ExpectedFisher::Terms> terms(C);
+    std::vector<const ExpectedFisher::Terms*> picked;
+    std::vector<double> work;
     for (std::size_t n = 2; n <= max_n; ++n) {
         const std::vector<std::uint64_t> shots(n, o.budget_shots / n);
+        for (std::size_t c = 0; c < C; ++c) terms[c] = fisher.terms(shapes[c], shots[0]);
         // Start spread over the candidates; exchange one position at a time.
         std::vector<std::size_t> pick(n);
         for (std::size_t i = 0; i < n; ++i) pick[i] = (i * (C - 1)) / (n - 1);
         const auto eval = [&](const std::vector<std::size_t>& p) {
-            std::vector<const ExpectedFisher::Shape*> ptrs;
-            for (const std::size_t c : p) ptrs.push_back(&shapes[c]);
-            return fisher.sigma_um(ptrs, shots);
+            picked.clear();
+            for (const std::size_t c : p) picked.push_back(&terms[c]);
+            return ExpectedFisher::sigma_um(picked, work);
         };
         double current = eval(pick);
         for (int round = 0; round < 20; ++round) {

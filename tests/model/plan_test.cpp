@@ -47,6 +47,31 @@ TEST(Plan, DesignIsTheBestOfItsCandidatesAndScalesWithShots) {
     EXPECT_NEAR(deep / wide, 0.5, 0.01);
 }
 
+// The exchange search scores designs with per-candidate terms precomputed for its equal
+// shots; its bound must be the general one (focus_cramer_rao_um) of the same design, for
+// both detector kinds and for every number of positions it tried.
+TEST(Plan, TheSearchsBoundIsTheGeneralBoundForBothDetectors) {
+    const SignalScene counting = SignalScene::reference();
+    const SignalScene analog = SignalScene::reference()
+                                   .with_laser(Laser(532e-9, 30e-3, 10e-9, 20.0))
+                                   .with_detector(AnalogDetector{});
+    for (const SignalScene* scene : {&counting, &analog}) {
+        PlanOptions o;
+        o.budget_shots = scene == &analog ? 6'000 : 120'000;
+        o.s0_guess_um = -300.0;
+        o.sign = -1;
+        o.q_step_m = 0.5e-3;
+        o.max_positions = 4;
+        const FocusPlan p = plan_focus_scan(*scene, o);
+        ASSERT_GE(p.positions_um.size(), 2U);
+        const double general =
+            focus_cramer_rao_um(*scene, o.sign, o.s0_guess_um, p.positions_um, p.shots);
+        EXPECT_NEAR(general, p.expected_sigma_um, 1e-9 * general)
+            << (scene == &analog ? "analog" : "photon counting");
+        EXPECT_TRUE(std::isfinite(general));
+    }
+}
+
 TEST(Plan, RejectsBadOptionsByName) {
     const SignalScene scene = SignalScene::reference();
     const auto name_of = [&](PlanOptions o) {
