@@ -44,6 +44,18 @@ inline int free_tcp_port() {
     return ntohs(a.sin_port);
 }
 
+// The simulated clock of every daemon these tests start (a test may set its own): device
+// time runs this many times faster than real time, for the stage, the trigger and the
+// digitizer alike. Durations the tests configure (settle_s, cycle_s, velocities) are
+// device time; those they wait for are real time.
+inline constexpr int kTimeScale = 20;
+
+// For tests that need a calibration to succeed, not to be as accurate as the default
+// budget makes it: a fifth of its shots (a fit sigma about twice the default one).
+inline std::vector<std::string> quick_calibration() {
+    return {"--set", "calibration.budget_shots=40000"};
+}
+
 // The daemon as a child process.
 class Daemon {
   public:
@@ -55,7 +67,9 @@ class Daemon {
                                          "--socket",
                                          socket_,
                                          "--state-dir",
-                                         (dir_ / "state").string()};
+                                         (dir_ / "state").string(),
+                                         "--set",
+                                         "sim.time_scale=" + std::to_string(kTimeScale)};
         argv.insert(argv.end(), extra.begin(), extra.end());
         const std::string log = (dir_ / "daemon.log").string();
         pid_ = fork();

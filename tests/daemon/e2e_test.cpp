@@ -32,7 +32,10 @@ namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
 TEST(Daemon, CalibrationRecoversTheHiddenFocusWithinThreeSigma) {
-    Daemon d(temp_dir("calibrate"), {"--set", "sim.truth.s0_um=1340"});
+    // Half the default shot budget: sigma grows by about sqrt(2), which the 3-sigma check
+    // takes into account; the release's own budget is validated in tests/validation.
+    Daemon d(temp_dir("calibrate"),
+             {"--set", "sim.truth.s0_um=1340", "--set", "calibration.budget_shots=100000"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
@@ -126,7 +129,7 @@ TEST(Daemon, AFaultMidCalibrationStopsTriggerAndStageAndIsReported) {
 }
 
 TEST(Daemon, AClientLeavingMidCalibrationDoesNotDisturbIt) {
-    Daemon d(temp_dir("leave"));
+    Daemon d(temp_dir("leave"), quick_calibration());
     {
         Client a(d.socket());
         ASSERT_TRUE(a.connected()) << d.log();
@@ -212,8 +215,13 @@ TEST(Daemon, TcpWithoutTheTokenCannotMoveOrFire) {
 TEST(Daemon, SigtermMidMoveHaltsTheStageAndSavesStateAndARestartReloadsTheCalibration) {
     const auto dir = temp_dir("restart");
     double s0 = 0.0;
+    // 1 mm/s of device time, 20 mm/s of real time: the 8-mm move below takes about 0.4 s,
+    // so the SIGTERM 150 ms after its start lands mid-move.
+    static_assert(kTimeScale == 20, "the velocity below assumes it");
+    auto args = quick_calibration();
+    args.insert(args.end(), {"--set", "stage.axis.0.sim.velocity_um_s=1000"});
     {
-        Daemon d(dir);
+        Daemon d(dir, args);
         Client c(d.socket());
         ASSERT_TRUE(c.connected()) << d.log();
         prepare(c);
@@ -236,7 +244,7 @@ TEST(Daemon, SigtermMidMoveHaltsTheStageAndSavesStateAndARestartReloadsTheCalibr
     const json::value saved = json::parse(std::string(std::istreambuf_iterator<char>(stage), {}));
     const std::string text = json::serialize(saved);
     EXPECT_EQ(text.find("-4500"), std::string::npos) << text;
-    Daemon again(dir);
+    Daemon again(dir, args);
     Client c(again.socket());
     ASSERT_TRUE(c.connected()) << again.log();
     const auto history = result(c.call("focus.history")).at("calibrations").as_array();
@@ -402,8 +410,11 @@ TEST(Daemon, AStalledEventLoopStopsTheTrainAndLatchesAFault) {
 }
 
 TEST(Daemon, TheMonitorRunsDitherCyclesAndRaisesADriftAlarm) {
+    // Half the calibration budget: its s0 is the monitor's reference, and a reference
+    // sigma well below the 20-um drift threshold keeps the aligned cycles quiet.
     Daemon d(temp_dir("monitor"),
-             {"--set", "monitor.cycle_s=1", "--set", "monitor.shots_per_position=20000"});
+             {"--set", "monitor.cycle_s=1", "--set", "monitor.shots_per_position=10000", "--set",
+              "calibration.budget_shots=100000"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
@@ -440,8 +451,9 @@ namespace {
 // inhibited is refused; a client's notification is executed; a subscription replaces the
 // old one.
 TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
-    // settle_s is device time: 15 s are 3 s of real time at the default time_scale of 5.
-    Daemon d(temp_dir("review"), {"--set", "calibration.settle_s=15"});
+    // settle_s is device time: 30 s are 1.5 s of real time at the tests' time scale of 20.
+    static_assert(kTimeScale == 20, "the settle time and the sleep below assume it");
+    Daemon d(temp_dir("review"), {"--set", "calibration.settle_s=30"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
@@ -453,13 +465,15 @@ TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
             std::string::npos)
             break;
     }
-    std::this_thread::sleep_for(1500ms);  // inside the 3 s settle time
+    std::this_thread::sleep_for(600ms);  // inside the 1.5 s settle time
+    json::object st;
+    st["action"] = "status";
+    // Still settling at the first position: not one pulse has left yet.
+    ASSERT_EQ(result(c.call("sim.control", st)).at("pulses_emitted").to_number<std::int64_t>(), 0);
     EXPECT_TRUE(result(c.call("focus.cancel")).at("cancelled").as_bool());
     const auto done = c.wait_note("operation.done", id, 10s);
     ASSERT_TRUE(done);
     EXPECT_EQ(done->at("params").as_object().at("error").as_object().at("code").as_int64(), -32005);
-    json::object st;
-    st["action"] = "status";
     const auto a = result(c.call("sim.control", st));
     std::this_thread::sleep_for(300ms);
     EXPECT_EQ(result(c.call("sim.control", st)).at("pulses_emitted"), a.at("pulses_emitted"));
