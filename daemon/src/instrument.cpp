@@ -10,13 +10,6 @@
 
 namespace lidar::daemon {
 
-namespace asio = boost::asio;
-namespace json = boost::json;
-using drivers::Axis;
-using drivers::Status;
-using proto::RpcError;
-using namespace detail;  // NOLINT(google-build-using-namespace): the shared helpers
-
 std::string_view to_string(InstrumentState s) noexcept {
     switch (s) {
         case InstrumentState::idle:

@@ -8,13 +8,6 @@
 
 namespace lidar::daemon {
 
-namespace asio = boost::asio;
-namespace json = boost::json;
-using drivers::Axis;
-using drivers::Status;
-using proto::RpcError;
-using namespace detail;  // NOLINT(google-build-using-namespace): the shared helpers
-
 void Instrument::write_on_disk(std::string what, std::string key, std::size_t bytes,
                                std::function<void()> write,
                                std::function<void(DiskWriter::Outcome)> then) {

@@ -9,13 +9,6 @@
 
 namespace lidar::daemon {
 
-namespace asio = boost::asio;
-namespace json = boost::json;
-using drivers::Axis;
-using drivers::Status;
-using proto::RpcError;
-using namespace detail;  // NOLINT(google-build-using-namespace): the shared helpers
-
 // --- focus calibration ------------------------------------------------------------------
 
 proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& request,

@@ -114,4 +114,13 @@ inline bool any_axis_moving(const drivers::FocusStage& stage) {
 
 // The last accepted calibration, or nullptr.
 const CalibrationRecord* last_good(const std::vector<CalibrationRecord>& history);
+
+// The names every instrument_*.cpp file uses (this header is theirs alone).
+namespace asio = boost::asio;
+namespace json = boost::json;
+using drivers::Axis;
+using drivers::Status;
+using proto::RpcError;
+using namespace detail;  // NOLINT(google-build-using-namespace): the shared helpers
+
 }  // namespace lidar::daemon

@@ -4,13 +4,6 @@
 
 namespace lidar::daemon {
 
-namespace asio = boost::asio;
-namespace json = boost::json;
-using drivers::Axis;
-using drivers::Status;
-using proto::RpcError;
-using namespace detail;  // NOLINT(google-build-using-namespace): the shared helpers
-
 json::object Instrument::monitor() const {
     json::object r;
     r["enabled"] = cfg_.monitor.enabled;

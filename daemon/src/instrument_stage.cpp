@@ -4,13 +4,6 @@
 
 namespace lidar::daemon {
 
-namespace asio = boost::asio;
-namespace json = boost::json;
-using drivers::Axis;
-using drivers::Status;
-using proto::RpcError;
-using namespace detail;  // NOLINT(google-build-using-namespace): the shared helpers
-
 proto::Result<json::object> Instrument::stage_move(const std::string& axis_name, double value_um,
                                                    bool relative, SessionId origin) {
     const auto axis = parse_axis(axis_name);
