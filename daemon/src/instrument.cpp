@@ -161,7 +161,7 @@ void Instrument::start(StateStore::Loaded loaded, std::function<void()> done) {
             done();
         }
     };
-    dev_->stage->open([this, finish](drivers::Status st) {
+    dev_->stage->open([finish](drivers::Status st) {
         if (!st) spdlog::error("stage: {}", st.error().describe());
         finish();
     });
