@@ -410,11 +410,12 @@ TEST(Daemon, AStalledEventLoopStopsTheTrainAndLatchesAFault) {
 }
 
 TEST(Daemon, TheMonitorRunsDitherCyclesAndRaisesADriftAlarm) {
-    // Half the calibration budget: its s0 is the monitor's reference, and a reference
-    // sigma well below the 20-um drift threshold keeps the aligned cycles quiet.
+    // 30 % of the calibration budget: its s0 is the monitor's reference, and a reference
+    // sigma (about 10 um) well below a cycle's (about 50 um at 10 000 shots per dither
+    // position) keeps the aligned cycles quiet.
     Daemon d(temp_dir("monitor"),
              {"--set", "monitor.cycle_s=1", "--set", "monitor.shots_per_position=10000", "--set",
-              "calibration.budget_shots=100000"});
+              "calibration.budget_shots=60000"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
@@ -451,13 +452,17 @@ namespace {
 // inhibited is refused; a client's notification is executed; a subscription replaces the
 // old one.
 TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
-    // settle_s is device time: 30 s are 1.5 s of real time at the tests' time scale of 20.
+    // settle_s is device time: 16 s are 0.8 s of real time at the tests' time scale of 20.
     static_assert(kTimeScale == 20, "the settle time and the sleep below assume it");
-    Daemon d(temp_dir("review"), {"--set", "calibration.settle_s=30"});
+    Daemon d(temp_dir("review"), {"--set", "calibration.settle_s=16"});
     Client c(d.socket());
     ASSERT_TRUE(c.connected()) << d.log();
     prepare(c);
-    const auto id = operation_of(c.call("focus.calibrate"));
+    // Given positions: the cancel, not the planner, is under test.
+    json::object scan;
+    scan["positions_um"] = json::array{500.0, 1500.0};
+    scan["shots_per_position"] = 2000;
+    const auto id = operation_of(c.call("focus.calibrate", scan));
     for (;;) {
         auto p = c.wait_note("operation.progress", id, 30s);
         ASSERT_TRUE(p) << d.log();
@@ -465,7 +470,7 @@ TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
             std::string::npos)
             break;
     }
-    std::this_thread::sleep_for(600ms);  // inside the 1.5 s settle time
+    std::this_thread::sleep_for(300ms);  // inside the 0.8 s settle time
     json::object st;
     st["action"] = "status";
     // Still settling at the first position: not one pulse has left yet.
@@ -475,12 +480,12 @@ TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
     ASSERT_TRUE(done);
     EXPECT_EQ(done->at("params").as_object().at("error").as_object().at("code").as_int64(), -32005);
     const auto a = result(c.call("sim.control", st));
-    std::this_thread::sleep_for(300ms);
+    std::this_thread::sleep_for(200ms);  // 4000 pulses' time at the calibration's rate
     EXPECT_EQ(result(c.call("sim.control", st)).at("pulses_emitted"), a.at("pulses_emitted"));
 
     // A notification (no id) is executed: the laser is disarmed, and nothing is answered.
+    // A session's requests run in order, so the status read after it sees its effect.
     c.send_raw("{\"jsonrpc\":\"2.0\",\"method\":\"laser.disarm\"}\n");
-    std::this_thread::sleep_for(200ms);
     EXPECT_FALSE(result(c.call("status.get")).at("laser").as_object().at("armed").as_bool());
 
     // Arming while inhibited is refused.
@@ -496,11 +501,11 @@ TEST(Daemon, CancelArmInhibitNotificationsAndSubscriptionsBehaveAsDocumented) {
     EXPECT_TRUE(result(c.call("events.subscribe", none)).at("subscribed").as_array().empty());
     inhibit["value"] = false;
     ASSERT_TRUE(c.call("sim.control", inhibit).contains("result"));
-    std::this_thread::sleep_for(200ms);
+    std::this_thread::sleep_for(100ms);  // the trigger thread reports the input change
     ASSERT_TRUE(c.call("version.get").contains("result"));  // reads what came before
     c.forget_notes();
     ASSERT_TRUE(c.call("laser.arm").contains("result"));
-    EXPECT_FALSE(c.wait_note("state.changed", std::nullopt, 1s));
+    EXPECT_FALSE(c.wait_note("state.changed", std::nullopt, 300ms));
     EXPECT_EQ(d.terminate(), 0);
 }
 
