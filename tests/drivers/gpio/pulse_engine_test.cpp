@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
+#include <cmath>
 #include <lidar/drivers/pulse_trigger.hpp>
 #include <memory>
 
@@ -88,11 +90,17 @@ TEST(GpioPulseEngine, SlotsMissedAreSkippedNotBurst) {
         before = state->pulses;
         std::this_thread::sleep_for(50ms);
     });
+    const auto released = std::chrono::steady_clock::now();
     std::this_thread::sleep_for(5ms);
     const std::uint64_t after = state->pulses;
+    const double elapsed_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - released).count();
     engine.stop();
-    // At most 5 ms worth (5 pulses) plus the one in flight; a burst would be 50 or more.
-    EXPECT_LE(after - before, 6U);
+    // One pulse per 1-ms period since the release (however long this thread really slept,
+    // on a loaded machine), plus the one due at once and the one in flight; a burst of the
+    // missed slots would add 50 at once.
+    EXPECT_LE(static_cast<double>(after - before), std::floor(elapsed_ms) + 2.0)
+        << "after " << elapsed_ms << " ms";
 }
 
 }  // namespace
