@@ -216,7 +216,7 @@ Real smooth_integral(const G& g, Real lo, Real hi, Real rel_tol, Real* error,
         ++evals;
         return g(x);
     };
-    const Real v = gauss_kronrod_rule<Real, 31>(counted, lo, hi, &err);
+    const Real v = gauss_kronrod_rule<Real, 15>(counted, lo, hi, &err);
     if (err <= rel_tol * std::abs(v) || depth >= 12) {
         *error += err;
         return v;
@@ -445,31 +445,51 @@ private:
                      bool& nested) const {
         const Real e = a.e;
         if (e == Real(0)) return r <= a.support ? Real(2) * kPi<Real> * weight(a, r) : Real(0);
-        // Half-angle of the arc inside the support edge.
+        // Half-angle phi0 of the arc inside the support edge, as c = cos(phi0).
         const bool full_circle = r + e <= a.support;
-        Real phi0 = kPi<Real>;
+        Real c = Real(-1);
         if (!full_circle) {
             if (r >= e + a.support || r <= e - a.support) return Real(0);
             // c = (r^2 + e^2 - support^2)/(2 r e), factored against cancellation.
-            const Real c = ((r - a.support) * (r + a.support) + e * e) / (Real(2) * r * e);
-            phi0 = std::acos(std::clamp(c, Real(-1), Real(1)));
+            c = std::clamp(((r - a.support) * (r + a.support) + e * e) / (Real(2) * r * e),
+                           Real(-1), Real(1));
         }
-        if (!a.gaussian) return Real(2) * phi0;
+        if (!a.gaussian) return Real(2) * std::acos(c);
         const Real t = (r - e) / a.r_z;
         const Real scale = std::exp(Real(-2) * t * t);
         const Real kappa = Real(4) * r * e / (a.r_z * a.r_z);
         if (full_circle || !a.truncated) {
             return Real(2) * kPi<Real> * scale * bessel_i0_scaled(kappa);
         }
-        // Truncated Gaussian, partial arc: integral_0^phi0 exp(-kappa (1 - cos phi)) dphi,
-        // an analytic integrand; its relative error is tracked in *err.
+        // Truncated Gaussian, partial arc: A = integral_0^phi0 exp(-2 kappa sin^2(phi/2)) dphi,
+        // analytic; its relative error is tracked in *err. In t = sin(phi/2) no node needs
+        // trigonometry: A = integral_0^t0 2 exp(-2 kappa t^2) / sqrt(1 - t^2) dt with
+        // t0 = sin(phi0/2) = sqrt((1 - c)/2). Past phi0 = 2 pi/3 (c < -1/2) the square root
+        // steepens towards its endpoint singularity, so the arc is then the whole half
+        // circle, pi I0e(kappa) in closed form, less the rest from phi0 to pi, which in
+        // s = cos(phi/2) is integral_0^s0 2 exp(-2 kappa (1 - s^2)) / sqrt(1 - s^2) ds,
+        // s0 = sqrt((1 + c)/2) < 1/2.
         nested = true;
-        const auto g = [&](Real phi) {
-            const Real s = std::sin(Real(0.5) * phi);
-            return std::exp(Real(-2) * kappa * s * s);
-        };
         Real inner_err = 0;
-        const Real inner = smooth_integral<Real>(g, Real(0), phi0, tol_ * Real(0.01), &inner_err, evals);
+        Real inner = 0;
+        if (c >= Real(-0.5)) {
+            const auto g = [&](Real u) {
+                return Real(2) * std::exp(Real(-2) * kappa * u * u) / std::sqrt((Real(1) - u) * (Real(1) + u));
+            };
+            const Real t0 = std::sqrt(Real(0.5) * (Real(1) - c));
+            inner = smooth_integral<Real>(g, Real(0), t0, tol_ * Real(0.01), &inner_err, evals);
+        } else {
+            const auto g = [&](Real u) {
+                const Real one_less = (Real(1) - u) * (Real(1) + u);
+                return Real(2) * std::exp(Real(-2) * kappa * one_less) / std::sqrt(one_less);
+            };
+            const Real s0 = std::sqrt(Real(0.5) * (Real(1) + c));
+            const Real half = kPi<Real> * bessel_i0_scaled(kappa);
+            // The integrand falls with phi, so the rest (an arc under pi/3) is at most half
+            // of A: its error relative to A is at most half the one asked of it.
+            const Real rest = smooth_integral<Real>(g, Real(0), s0, tol_ * Real(0.01), &inner_err, evals);
+            inner = half - rest;
+        }
         if (err && inner > Real(0)) *err = std::max(*err, inner_err / inner);
         return Real(2) * scale * inner;
     }
