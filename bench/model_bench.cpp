@@ -121,16 +121,40 @@ void BM_BlurDisk(benchmark::State& state) {
     set_counters(state, ref.z.size(), max_err, 0.0, "unused");
 }
 
-// The whole 4096-bin grid of 3.75-m bins (3.75 m .. 15.36 km) at 1e-10.
+// The whole 4096-bin grid of 3.75-m bins (3.75 m .. 15.36 km). Arguments: misaligned,
+// -log10(tolerance), and 1 to evaluate it altitude by altitude (at(), what on_grid did
+// before it interpolated dense stretches) instead of through on_grid. Counters: the
+// share of interpolated altitudes and the worst error estimate.
 void BM_ExactGrid4096(benchmark::State& state) {
     const bool mis = state.range(0) != 0;
-    const ExactModel model(mis ? misaligned_scene() : aligned_scene(), ExactOptions{1e-10});
+    const double tol = std::pow(10.0, -static_cast<double>(state.range(1)));
+    const bool one_by_one = state.range(2) != 0;
+    const ExactModel model(mis ? misaligned_scene() : aligned_scene(), ExactOptions{tol});
     std::vector<double> grid;
     for (int i = 1; i <= 4096; ++i) grid.push_back(3.75 * i);
+    std::vector<EfficiencyResult> r;
     for (auto _ : state) {
-        auto r = model.on_grid(grid);
+        if (one_by_one) {
+            r.clear();
+            for (const double z : grid) r.push_back(model.at(z));
+        } else {
+            r = model.on_grid(grid);
+        }
         benchmark::DoNotOptimize(r.data());
     }
+    double interpolated = 0.0;
+    double worst = 0.0;
+    for (const auto& x : r) {
+        interpolated += x.path == Path::interpolated ? 1.0 : 0.0;
+        worst = std::max(worst, x.error_estimate);
+    }
+    state.counters["interpolated"] = interpolated / static_cast<double>(r.size());
+    state.counters["worst_estimate"] = worst;
+}
+void grid_args(benchmark::internal::Benchmark* b) {
+    for (int mis : {0, 1})
+        for (int t : {8, 10})
+            for (int one : {0, 1}) b->Args({mis, t, one});
 }
 
 void exact_args(benchmark::internal::Benchmark* b) {
@@ -152,7 +176,7 @@ void mc_args(benchmark::internal::Benchmark* b) {
 BENCHMARK(BM_Exact)->Apply(exact_args)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MonteCarlo)->Apply(mc_args)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_BlurDisk)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_ExactGrid4096)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ExactGrid4096)->Apply(grid_args)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -4,6 +4,7 @@ add_library(lidar_model
   src/parameters.cpp
   src/design.cpp
   src/exact.cpp
+  src/grid_interpolation.cpp
   src/blur.cpp
   src/monte_carlo.cpp
   src/atmosphere.cpp

@@ -68,6 +68,7 @@ add_executable(model_tests
   model/geometry_test.cpp
   model/design_test.cpp
   model/exact_test.cpp
+  model/grid_test.cpp
   model/hard_cases_test.cpp
   model/blur_test.cpp
   model/monte_carlo_test.cpp
@@ -85,6 +86,7 @@ target_link_libraries(model_tests PRIVATE lidar::model GTest::gtest_main)
 lidar_set_warnings(model_tests)
 lidar_discover_tests(model_tests DISCOVERY_TIMEOUT 60 LABELS model unit
   SLOW Exact.MeetsEveryRequestedToleranceWithAnHonestEstimate
+       DenseGrid.EveryAltitudeIsWithinItsEstimateAndTheTolerance
        Focus.MisalignedTruthIsFlaggedOrCoveredBySigma)
 
 add_subdirectory(core)

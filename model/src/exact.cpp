@@ -39,6 +39,7 @@
 #include <boost/math/special_functions/bessel.hpp>
 
 #include "geometry.hpp"
+#include "grid_interpolation.hpp"
 #include "lidar/model/efficiency.hpp"
 
 namespace lidar::model {
@@ -749,6 +750,7 @@ std::string_view to_string(Path path) noexcept {
         case Path::radial_1d: return "radial_1d";
         case Path::offset_1d: return "offset_1d";
         case Path::nested_2d: return "nested_2d";
+        case Path::interpolated: return "interpolated";
     }
     return "unknown";
 }
@@ -766,14 +768,14 @@ EfficiencyResult ExactModel::at(double z_m) const {
 
 std::vector<EfficiencyResult> ExactModel::on_grid(std::span<const double> z_m) const {
     for (const double z : z_m) check_altitude(scene_, z);
-    std::vector<EfficiencyResult> out;
-    out.reserve(z_m.size());
     const Evaluator<double> ev(scene_, options_.tolerance, options_.acceptance_cone);
-    for (const double z : z_m) {
-        const Evaluation<double> r = ev.at(z);
-        out.push_back(EfficiencyResult{r.eta, r.error, r.path, r.cone, r.converged, r.evals});
-    }
-    return out;
+    const Evaluator<double> node(scene_, detail::node_tolerance(options_.tolerance),
+                                 options_.acceptance_cone);
+    const detail::EvaluateAt evaluate = [&](double z, bool at_node) {
+        const Evaluation<double> r = (at_node ? node : ev).at(z);
+        return EfficiencyResult{r.eta, r.error, r.path, r.cone, r.converged, r.evals};
+    };
+    return detail::interpolate_grid(z_m, options_.tolerance, evaluate);
 }
 
 ExtendedResult exact_efficiency_extended(const Scene& scene, double z_m, long double tolerance,

@@ -35,6 +35,8 @@ enum class Path : std::uint8_t {
     radial_1d,     ///< axially symmetric scene: one integral over the beam radius
     offset_1d,     ///< misaligned, but the angular weight is known in closed form: one integral
     nested_2d,     ///< misaligned and truncated Gaussian or acceptance cone: nested 2-D quadrature
+    interpolated,  ///< on_grid only: a dense stretch of altitudes where eta is analytic in 1/z,
+                   ///< from a verified Chebyshev interpolant of quadrature nodes
 };
 [[nodiscard]] std::string_view to_string(Path path) noexcept;
 
@@ -64,7 +66,11 @@ public:
     /// eta at altitude z. Throws ParameterError unless f < z <= 1e12 m.
     [[nodiscard]] EfficiencyResult at(double z_m) const;
 
-    /// eta at every altitude of a grid; same conditions as at().
+    /// eta at every altitude of a grid (any order); same conditions as at(). A grid of 64
+    /// altitudes or more is evaluated where it is dense and eta analytic in 1/z by a
+    /// Chebyshev interpolant of quadrature nodes in 1/z, verified against nodes it did not
+    /// use (Path::interpolated, its error estimate included); elsewhere altitude by
+    /// altitude, as at() does (docs/MODEL.md, "Dense grids").
     [[nodiscard]] std::vector<EfficiencyResult> on_grid(std::span<const double> z_m) const;
 
     [[nodiscard]] const Scene& scene() const noexcept { return scene_; }
