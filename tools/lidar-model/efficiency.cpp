@@ -35,8 +35,10 @@ constexpr std::array kMethodOptions{
     OptionSpec{"--beam-points", "N", "mc only: points over the beam cross-section", "200"},
     OptionSpec{"--mirror-points", "N", "mc only: points on the mirror per beam point", "100000"},
     OptionSpec{"--details", "",
-               "add columns: exact: error (estimate, absolute), path, cone (acceptance cone "
-               "evaluated), evaluations (integrand calls); mc: rays (traced)",
+               "add columns: exact: error (estimate, absolute), path (closed_form, radial_1d, "
+               "offset_1d, nested_2d, or interpolated: a dense stretch of the grid, from a "
+               "verified interpolant in 1/z), cone (acceptance cone evaluated), evaluations "
+               "(integrand calls); mc: rays (traced)",
                ""},
     OptionSpec{"--format", "csv|json", "output format: CSV with a header line, or JSON lines",
                "csv"},
