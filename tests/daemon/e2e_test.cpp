@@ -140,10 +140,12 @@ TEST(Daemon, AClientLeavingMidCalibrationDoesNotDisturbIt) {
     Client b(d.socket());
     const auto until = std::chrono::steady_clock::now() + 120s;
     json::object status;
+    // Until the calibration is in the status: the monitor's first dither cycle may already
+    // be the operation by then (3 s of real time after it), so "no operation" is no sign.
     while (std::chrono::steady_clock::now() < until) {
         status = result(b.call("status.get"));
-        if (status.at("operation").is_null()) break;
-        std::this_thread::sleep_for(200ms);
+        if (!status.at("calibration").is_null()) break;
+        std::this_thread::sleep_for(100ms);
     }
     ASSERT_FALSE(status.at("calibration").is_null()) << d.log();
     EXPECT_NE(status.at("state").as_string(), "fault");
