@@ -13,15 +13,11 @@ namespace lidar::model {
 namespace {
 
 using test::fig6_with;
+using test::NamedScene;
 using test::within_requested_tolerance;
 
 const std::vector<double> kAltitudes{1.5, 3.0, 8.0, 20.0, 45.0, 80.0, 150.0, 230.0, 249.0,
                                      400.0, 447.4, 900.0, 3000.0, 1e5};
-
-struct NamedScene {
-    const char* name;
-    Scene scene;
-};
 
 std::vector<NamedScene> scenes() {
     using BP = BeamProfile;

@@ -16,11 +16,7 @@ namespace lidar::model {
 namespace {
 
 using test::fig6_with;
-
-struct NamedScene {
-    const char* name;
-    Scene scene;
-};
+using test::NamedScene;
 
 // Misaligned scenes, each of which integrates at (almost) every altitude.
 std::vector<NamedScene> misaligned() {

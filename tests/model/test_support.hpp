@@ -27,6 +27,12 @@ inline void expect_rejects(const std::string& name, const std::function<void()>&
     }
 }
 
+// A scene and the name the test messages give it.
+struct NamedScene {
+    const char* name;
+    Scene scene;
+};
+
 // Fig. 6 scene with a modified alignment (SI units).
 inline Scene fig6_with(const AlignmentValues& a, BeamProfile profile = BeamProfile::gaussian,
                        double truncation = 1.0) {
