@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <utility>
 
 namespace lidar::model::detail {
 namespace {
@@ -31,6 +32,7 @@ struct Samples {
     std::uint64_t evaluations = 0;
     bool cone = false;
     bool usable = true;  // every node converged by quadrature (no closed form, no failure)
+    bool all_closed = true;  // every node a closed form (full capture, nothing captured)
     std::vector<unsigned char> kinds;  // per node: 1 if it could be interpolated
 
     [[nodiscard]] double u_of(double xk) const { return 0.5 * (u_lo + u_hi) + 0.5 * (u_hi - u_lo) * xk; }
@@ -46,6 +48,7 @@ struct Samples {
         cone = cone || r.cone_applied;
         const bool smooth = r.converged && r.path != Path::closed_form && r.path != Path::interpolated;
         kinds.push_back(smooth ? 1 : 0);
+        all_closed = all_closed && r.path == Path::closed_form;
         usable = usable && smooth;
     }
 
@@ -111,7 +114,17 @@ class GridInterpolator {
     }
 
     std::vector<EfficiencyResult> run() && {
-        stretch(0, order_.size());
+        // A work list rather than recursion: a grid of any size and shape cannot exhaust a
+        // (worker thread's) stack.
+        std::vector<std::pair<std::size_t, std::size_t>> work{{0, order_.size()}};
+        while (!work.empty()) {
+            const auto [begin, end] = work.back();
+            work.pop_back();
+            if (const std::size_t cut = stretch(begin, end); cut != 0) {
+                work.emplace_back(cut, end);
+                work.emplace_back(begin, cut);
+            }
+        }
         return std::move(out_);
     }
 
@@ -122,10 +135,14 @@ class GridInterpolator {
         for (std::size_t i = begin; i < end; ++i) out_[order_[i]] = evaluate_(z_[order_[i]], false);
     }
 
-    // Grid altitudes order_[begin, end): interpolated, cut in two, or evaluated directly.
-    void stretch(std::size_t begin, std::size_t end) {
+    // Grid altitudes order_[begin, end): interpolated or evaluated directly (returns 0), or
+    // to be cut in two at the returned index.
+    std::size_t stretch(std::size_t begin, std::size_t end) {
         const std::size_t count = end - begin;
-        if (count < kShortestStretch || !(u(end - 1) > u(begin))) return direct(begin, end);
+        if (count < kShortestStretch || !(u(end - 1) > u(begin))) {
+            direct(begin, end);
+            return 0;
+        }
         Samples s;
         s.u_lo = u(begin);
         s.u_hi = u(end - 1);
@@ -139,6 +156,11 @@ class GridInterpolator {
         std::size_t n = kFirstDegree;
         double previous = 0.0;  // the discrepancy one degree down, 0 before it is known
         double split_u = std::sqrt(s.u_lo * s.u_hi);  // geometric: octaves of z
+        if (s.all_closed) {
+            // Closed forms cost next to nothing: no interpolant could save anything here.
+            direct(begin, end);
+            return 0;
+        }
         if (!s.usable) split_u = change_of_kind(s, split_u);
         while (s.usable) {
             const std::size_t next = 2 * n;
@@ -164,9 +186,15 @@ class GridInterpolator {
             }
             order = std::move(finer);
             n = next;
-            if (!s.usable) break;
+            if (!s.usable) {
+                split_u = change_of_kind(s, split_u);
+                break;
+            }
             const double error = lebesgue_bound(n) * s.worst_error + discrepancy;
-            if (discrepancy <= 0.5 * tol_ && error <= tol_) return accept(begin, end, s, n, order, error);
+            if (discrepancy <= 0.5 * tol_ && error <= tol_) {
+                accept(begin, end, s, n, order, error);
+                return 0;
+            }
             // Where the interpolant misses most is where eta is least smooth (a kink):
             // halving there leaves it at the end of a stretch.
             split_u = worst_u;
@@ -177,22 +205,35 @@ class GridInterpolator {
             previous = discrepancy;
         }
         if (count >= 2 * kShortestStretch) {
-            // Both halves keep at least their end altitude.
-            std::size_t cut = begin + 1;
-            while (cut < end - 1 && u(cut) <= split_u) ++cut;
-            stretch(begin, cut);
-            stretch(cut, end);
-            return;
+            // Both parts keep at least their end altitude. A cut that would leave fewer
+            // than an eighth of the altitudes on one side is made at the middle altitude
+            // instead: the parts shrink geometrically, so a kink is still closed in on, but
+            // no run of thin slices can make the work grow with the grid's size.
+            const auto first = order_.begin() + static_cast<std::ptrdiff_t>(begin);
+            const auto last = order_.begin() + static_cast<std::ptrdiff_t>(end);
+            std::size_t cut = begin + static_cast<std::size_t>(
+                std::upper_bound(first, last, split_u,
+                                 [&](double v, std::size_t i) { return v < 1.0 / z_[i]; }) -
+                first);
+            cut = std::clamp(cut, begin + 1, end - 1);
+            if (std::min(cut - begin, end - cut) < count / 8) cut = begin + count / 2;
+            return cut;
         }
         direct(begin, end);
+        return 0;
     }
 
     // Where the nodes change from quadrature to closed form (full capture, no capture) or
     // back: the edge of such a stretch is a kink of eta, and the stretch itself is cheap.
-    // Nodes are in descending x (ascending k), i.e. descending u.
+    // Nodes sorted by x, i.e. by u; the first change found is the one at the largest u.
     static double change_of_kind(const Samples& s, double fallback) {
-        for (std::size_t k = 0; k + 1 < s.x.size(); ++k) {
-            if (s.kinds[k] != s.kinds[k + 1]) return 0.5 * (s.u_of(s.x[k]) + s.u_of(s.x[k + 1]));
+        std::vector<std::size_t> by_x(s.x.size());
+        std::iota(by_x.begin(), by_x.end(), std::size_t{0});
+        std::sort(by_x.begin(), by_x.end(), [&](std::size_t a, std::size_t b) { return s.x[a] > s.x[b]; });
+        for (std::size_t k = 0; k + 1 < by_x.size(); ++k) {
+            const std::size_t a = by_x[k];
+            const std::size_t b = by_x[k + 1];
+            if (s.kinds[a] != s.kinds[b]) return 0.5 * (s.u_of(s.x[a]) + s.u_of(s.x[b]));
         }
         return fallback;
     }

@@ -14,7 +14,8 @@
 //
 // Error of an interpolated altitude: Lambda * (largest node error estimate) + the
 // discrepancy above, Lambda <= 1 + (2/pi) ln(n + 1) the Lebesgue constant of the points.
-// Nodes are evaluated to tolerance / 16 so that both parts fit in the tolerance. The
+// Nodes are evaluated to tolerance / 4 (their estimates mostly land far below it), and a
+// stretch is accepted only when the sum fits in the tolerance. The
 // discrepancy of the coarser interpolant bounds the error of the finer one for analytic
 // functions (their error falls geometrically with the degree); the tests hold the estimate
 // against long-double references on every altitude of dense grids.
@@ -43,6 +44,6 @@ inline constexpr std::size_t kInterpolateFrom = 64;
                                                              const EvaluateAt& evaluate);
 
 // The tolerance at which interpolate_grid asks for its nodes.
-[[nodiscard]] constexpr double node_tolerance(double tolerance) noexcept { return tolerance / 8.0; }
+[[nodiscard]] constexpr double node_tolerance(double tolerance) noexcept { return tolerance / 4.0; }
 
 }  // namespace lidar::model::detail

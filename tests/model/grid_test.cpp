@@ -86,6 +86,26 @@ TEST(DenseGrid, AgreesWithAltitudeByAltitude) {
     EXPECT_GT(interpolated, 0U);
 }
 
+// A hostile grid: 60 000 altitudes crowded into a millimetre, a few hundred spread over
+// the range, in random order. It completes, and every sampled altitude agrees with at().
+TEST(DenseGrid, ACrowdedUnevenGridIsHandledAndAgrees) {
+    const Scene scene = misaligned().front().scene;
+    std::vector<double> z;
+    for (int i = 0; i < 60000; ++i) z.push_back(1000.0 + 1e-3 * i / 60000.0);
+    for (int i = 1; i <= 400; ++i) z.push_back(40.0 * i);
+    std::mt19937 rng(11);
+    std::shuffle(z.begin(), z.end(), rng);
+    const ExactModel m(scene, ExactOptions{1e-8});
+    const auto grid = m.on_grid(z);
+    ASSERT_EQ(grid.size(), z.size());
+    for (std::size_t i = 0; i < z.size(); i += 97) {
+        const EfficiencyResult one = m.at(z[i]);
+        EXPECT_LE(std::abs(one.eta - grid[i].eta), one.error_estimate + grid[i].error_estimate)
+            << z[i];
+        EXPECT_TRUE(grid[i].converged) << z[i];
+    }
+}
+
 // Short grids, repeats and closed-form stretches are evaluated altitude by altitude.
 TEST(DenseGrid, ShortGridsAndClosedFormsAreNotInterpolated) {
     const Scene scene = misaligned().front().scene;
