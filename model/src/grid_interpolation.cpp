@@ -25,7 +25,6 @@ double lebesgue_bound(std::size_t degree) {
 struct Samples {
     double u_lo = 0.0;
     double u_hi = 0.0;
-    std::size_t degree = 0;
     std::vector<double> x;
     std::vector<double> eta;
     double worst_error = 0.0;  // largest node error estimate
@@ -52,8 +51,8 @@ struct Samples {
         usable = usable && smooth;
     }
 
-    // The barycentric interpolant through the first `n + 1` samples of a nested set taken
-    // at degree n (sample i of degree n is sample i of the stored order below).
+    // The barycentric interpolant of degree n through the stored samples order[0 .. n],
+    // order[k] being the one taken at x_k = cos(k pi / n).
     [[nodiscard]] double interpolate(double at_x, std::size_t n, const std::vector<std::size_t>& order) const {
         double num = 0.0;
         double den = 0.0;
