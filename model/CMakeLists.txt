@@ -9,6 +9,8 @@ add_library(lidar_model
   src/monte_carlo.cpp
   src/atmosphere.cpp
   src/signal.cpp
+  src/shape_model.cpp
+  src/fit_data.cpp
   src/focus.cpp
   src/plan.cpp
   src/monitor.cpp
