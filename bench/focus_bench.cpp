@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "lidar/model/focus.hpp"
+#include "lidar/model/lateral.hpp"
 #include "lidar/model/plan.hpp"
 #include "lidar/model/signal.hpp"
 
@@ -44,6 +45,39 @@ void BM_FitFocus5x4096(benchmark::State& state) {
     state.counters["eta_evaluations"] = static_cast<double>(fit.eta_evaluations);
 }
 BENCHMARK(BM_FitFocus5x4096)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+// One lateral fit (fit_lateral) of 5 or 9 profiles x 4096 bins: a cross (and its diagonals)
+// of 400 um around a fiber decentred by (200, -100) um, at z = s0 + 2 mm, 40 000 shots each.
+void BM_FitLateral(benchmark::State& state) {
+    const SignalScene scene = SignalScene::reference();
+    std::vector<LateralPosition> pos{{0, 0}, {400, 0}, {-400, 0}, {0, 400}, {0, -400}};
+    if (state.range(0) == 9) {
+        for (const auto& p : {LateralPosition{283, 283}, LateralPosition{-283, 283},
+                              LateralPosition{283, -283}, LateralPosition{-283, -283}})
+            pos.push_back(p);
+    }
+    std::vector<Profile> profiles;
+    for (std::size_t k = 0; k < pos.size(); ++k) {
+        const AlignmentValues a{.q_m = 2e-3,
+                                .fiber_dx_m = 200e-6 + pos[k].x * 1e-6,
+                                .fiber_dy_m = -100e-6 + pos[k].y * 1e-6};
+        const SignalScene sk = scene.with_alignment(a);
+        profiles.push_back(simulate_profile(sk, expected_profile(sk), 200 + k, 2000.0));
+    }
+    LateralOptions o;
+    o.s0_guess_um = 5.0;  // the truth is s0 = 0; a calibration 5 um off, sigma 5 um
+    o.s0_prior_sigma_um = 5.0;
+    const FocusInstrument inst = FocusInstrument::of(scene);
+    LateralFit fit;
+    for (auto _ : state) {
+        fit = fit_lateral(inst, LateralActuator::fiber_stage, profiles, pos, o);
+        benchmark::DoNotOptimize(fit);
+    }
+    state.counters["offset_x_um"] = fit.offset_x_um;
+    state.counters["sigma_x_um"] = fit.sigma_x_um;
+    state.counters["evaluations"] = static_cast<double>(fit.objective_evaluations);
+}
+BENCHMARK(BM_FitLateral)->Arg(5)->Arg(9)->Unit(benchmark::kMillisecond);
 
 void BM_ExpectedProfile4096(benchmark::State& state) {
     const SignalScene scene = SignalScene::reference().with_q(1e-3);

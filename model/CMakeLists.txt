@@ -13,6 +13,7 @@ add_library(lidar_model
   src/fit_data.cpp
   src/focus.cpp
   src/plan.cpp
+  src/lateral.cpp
   src/monitor.cpp
 )
 add_library(lidar::model ALIAS lidar_model)

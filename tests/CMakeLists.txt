@@ -77,6 +77,7 @@ add_executable(model_tests
   model/gate_kernel_test.cpp
   model/focus_test.cpp
   model/plan_test.cpp
+  model/lateral_test.cpp
   model/monitor_test.cpp
   model/options_test.cpp
 )

@@ -207,7 +207,7 @@ Quad<Real> integrate_piece(const F& f, Real a, Real b, Real abs_tol, std::uint32
     return out;
 }
 
-// Integral of an analytic function over [lo, hi] to a relative tolerance: one 31-point
+// Integral of an analytic function over [lo, hi] to a relative tolerance: one 15-point
 // Gauss-Kronrod rule, bisected recursively where its error estimate is too large.
 template <class Real, class G>
 Real smooth_integral(const G& g, Real lo, Real hi, Real rel_tol, Real* error,

@@ -222,6 +222,29 @@ PreparedFit prepare_fit(const FocusInstrument& inst, std::span<const Profile> pr
     return out;
 }
 
+Pearson pearson(const FitData& d, const Nuisances& nuisances, std::span<const double> h) {
+    Pearson out;
+    for (std::size_t j = 0; j < d.J; ++j) {
+        double c = 0.0;
+        double m = 0.0;
+        bool enough = true;
+        for (std::size_t k = 0; k < d.K; ++k) {
+            const std::size_t idx = k * d.J + j;
+            if (d.use[idx] == 0) continue;
+            const double lambda = nuisances.lambda_at(h, k, j);
+            if (d.poisson && lambda - d.response[k].phi(d.b[k]) < 5.0) enough = false;
+            const double var = d.poisson ? lambda : d.variance[idx];
+            c += (d.y[idx] - lambda) * (d.y[idx] - lambda) / var;
+            m += 1.0;
+        }
+        if (!enough || m < 2.0) continue;
+        out.chi2 += c;
+        out.points += m;
+        out.bins += 1.0;
+    }
+    return out;
+}
+
 FitData every_nth_bin(const FitData& d, std::size_t stride) {
     FitData c = d;
     std::vector<std::size_t> pick;

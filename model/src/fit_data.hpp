@@ -247,6 +247,20 @@ struct PreparedFit {
 PreparedFit prepare_fit(const FocusInstrument& inst, std::span<const Profile> profiles,
                         const FocusOptions& o, bool distinct_positions);
 
+/// Pearson's chi-square at the nuisances' current state for shapes h, over the bins whose
+/// expected net signal is at least 5 counts in every profile (photon counting; every bin
+/// for analog), where it follows its chi-square law. Background-dominated bins would not:
+/// their G sits at or near its bound of 0 (a return is never negative), and few counts make
+/// the Pearson terms wider than chi-square. Each bin has points - 1 degrees of freedom (its
+/// G); the fit's global parameters and scales take more.
+struct Pearson {
+    double chi2 = 0.0;
+    double points = 0.0;  ///< (profile, bin) pairs counted
+    double bins = 0.0;    ///< bins counted
+};
+[[nodiscard]] Pearson pearson(const FitData& d, const Nuisances& nuisances,
+                              std::span<const double> h);
+
 /// The same data on every `stride`-th fit bin (the coarse problems of the searches).
 FitData every_nth_bin(const FitData& d, std::size_t stride);
 

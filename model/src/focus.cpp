@@ -344,33 +344,10 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
         }
     }
 
-    // Goodness of fit: Pearson's chi-square over the bins whose expected net signal is at
-    // least 5 counts in every profile (photon counting; every bin for analog), where it
-    // follows its chi-square law. Background-dominated bins would not: their G sits at or
-    // near its bound of 0 (a return is never negative), and few counts make the Pearson
-    // terms wider than chi-square. Each bin has m - 1 degrees of freedom (its G); a and s0
-    // take K more.
-    double chi2 = 0.0;
-    double gof_points = 0.0;
-    double gof_bins = 0.0;
-    for (std::size_t j = 0; j < J; ++j) {
-        double c = 0.0;
-        double m = 0.0;
-        bool enough = true;
-        for (std::size_t k = 0; k < K; ++k) {
-            const std::size_t idx = k * J + j;
-            if (d.use[idx] == 0) continue;
-            const double lambda = nuisances.lambda_at(h_centre, k, j);
-            if (poisson && lambda - d.response[k].phi(d.b[k]) < 5.0) enough = false;
-            const double var = poisson ? lambda : d.variance[idx];
-            c += (d.y[idx] - lambda) * (d.y[idx] - lambda) / var;
-            m += 1.0;
-        }
-        if (!enough || m < 2.0) continue;
-        chi2 += c;
-        gof_points += m;
-        gof_bins += 1.0;
-    }
+    const detail::Pearson gof = detail::pearson(d, nuisances, h_centre);
+    const double chi2 = gof.chi2;
+    const double gof_points = gof.points;
+    const double gof_bins = gof.bins;
     out.s0_um = s_hat;
     out.fit_bins = J;
     out.chi2 = chi2;

@@ -30,6 +30,12 @@ class ShapeModel {
     /// range (|q| >= f/2). Adds the capture-efficiency evaluations to `evaluations`.
     bool shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
                std::uint64_t& evaluations) const;
+    /// The same for a misaligned fiber: the instrument's optics with `alignment` (its q,
+    /// decentre, tilt and offset). Throws ParameterError for an alignment out of range.
+    /// A non-empty `centroid` (one value per bin) receives the centroid rule's values too.
+    bool shape(const AlignmentValues& alignment, Rule rule, double eta_tolerance,
+               std::span<double> h, std::uint64_t& evaluations,
+               std::span<double> centroid = {}) const;
 
     /// integral of K/z^2 over bin j's gate kernel (closed form), and the kernel's centroid.
     [[nodiscard]] double inverse_square_mass(std::size_t j) const noexcept {
@@ -94,5 +100,11 @@ struct Information2 {
 };
 [[nodiscard]] Information2 effective_information(const FisherInputs& in,
                                                  std::span<const double> dmu_dc);
+
+/// The general elimination: M global parameters whose derivatives of mu over (k, j) are
+/// `globals[m]` (K x J each; dh_ds is not used); returns their M x M information (row
+/// major) with every G_j and a_k (k >= 1) eliminated.
+[[nodiscard]] std::vector<double> eliminate_nuisances(
+    const FisherInputs& in, const std::vector<std::vector<double>>& globals);
 
 }  // namespace lidar::model::detail

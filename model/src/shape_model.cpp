@@ -90,8 +90,15 @@ double ShapeModel::max_abs_q_m() const noexcept {
 // size-exception: one rule switch over the three quadratures, a line over the limit.
 bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
                        std::uint64_t& evaluations) const {
-    if (!(std::abs(q_m) < max_abs_q_m())) return false;
-    const Scene scene = instrument_.optics.with_q(q_m);
+    return shape(AlignmentValues{.q_m = q_m}, rule, eta_tolerance, h, evaluations);
+}
+
+bool ShapeModel::shape(const AlignmentValues& alignment, Rule rule, double eta_tolerance,
+                       std::span<double> h, std::uint64_t& evaluations,
+                       std::span<double> centroid) const {
+    if (!(std::abs(alignment.q_m) < max_abs_q_m())) return false;
+    const Scene& o = instrument_.optics;
+    const Scene scene(o.receiver(), o.fiber(), o.beam(), Alignment(alignment));
     const ExactModel model(scene, ExactOptions{eta_tolerance, true});
     const double f = scene.receiver().focal_length_m();
     const double z_min = f * (1.0 + 1e-9);
@@ -135,6 +142,31 @@ bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<do
         } else if (k.hi() <= z_min) {
             h[j] = 0.0;
             trivial[j] = known[j] = 1;
+        }
+    }
+    // A misaligned receiver's eta costs a 2-D quadrature per altitude: its centroids come
+    // from ExactModel::on_grid, whose verified interpolation in 1/z is 1.5 to 6 times
+    // cheaper here than the adaptive sampling below (docs/MODEL.md, "Dense grids").
+    if (!scene.alignment().is_coaxial()) {
+        std::vector<std::size_t> open;
+        std::vector<double> nodes;
+        for (std::size_t j = 0; j < n; ++j) {
+            if (known[j] != 0) continue;
+            if (node_[j] > z_min) {
+                open.push_back(j);
+                nodes.push_back(node_[j]);
+            } else {
+                h[j] = 0.0;
+                known[j] = 1;
+            }
+        }
+        if (nodes.size() >= 64) {
+            const std::vector<EfficiencyResult> values = model.on_grid(nodes);
+            for (std::size_t t = 0; t < open.size(); ++t) {
+                h[open[t]] = values[t].eta;
+                known[open[t]] = 1;
+            }
+            evaluations += nodes.size();
         }
     }
     const double fill_tol = 0.1 * eta_tolerance;
@@ -185,6 +217,7 @@ bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<do
         }
         start = end + 1;
     }
+    if (!centroid.empty()) std::copy(h.begin(), h.end(), centroid.begin());
     if (rule == Rule::centroid) return true;
     // Pass 2: the centroid rule errs by about eta'' times the kernel's variance
     // ((dz^2 + L^2)/12) over 2; eta'' comes from the second difference of the neighbours.
@@ -210,12 +243,10 @@ bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<do
     return true;
 }
 
-namespace {
-
 // Parameters theta = (globals..., a_1 .. a_{K-1}); G_j eliminated bin by bin, then the
 // a_k by Gaussian elimination of the trailing block. `globals` holds, per global
 // parameter, its derivative of mu over (k, j); returns the Schur complement (row major).
-std::vector<double> eliminate(const FisherInputs& in,
+std::vector<double> eliminate_nuisances(const FisherInputs& in,
                               const std::vector<std::vector<double>>& globals) {
     const std::size_t K = in.profiles;
     const std::size_t J = in.bins;
@@ -271,6 +302,8 @@ std::vector<double> eliminate(const FisherInputs& in,
     return out;
 }
 
+namespace {
+
 std::vector<double> ds0_of(const FisherInputs& in) {
     std::vector<double> d(in.profiles * in.bins);
     for (std::size_t k = 0; k < in.profiles; ++k) {
@@ -285,11 +318,12 @@ std::vector<double> ds0_of(const FisherInputs& in) {
 }  // namespace
 
 double effective_information_s0(const FisherInputs& in) {
-    return std::max(0.0, eliminate(in, {ds0_of(in)})[0]);
+    return std::max(0.0, eliminate_nuisances(in, {ds0_of(in)})[0]);
 }
 
 Information2 effective_information(const FisherInputs& in, std::span<const double> dmu_dc) {
-    const auto m = eliminate(in, {ds0_of(in), std::vector<double>(dmu_dc.begin(), dmu_dc.end())});
+    const auto m =
+        eliminate_nuisances(in, {ds0_of(in), std::vector<double>(dmu_dc.begin(), dmu_dc.end())});
     return Information2{m[0], m[1], m[3]};
 }
 
