@@ -128,7 +128,8 @@ void apply_override(toml::table& root, const std::string& text, int index, Conte
 // The sections
 
 const Names<drivers::Axis> kAxes = {
-    {"z", drivers::Axis::z}, {"x", drivers::Axis::x}, {"y", drivers::Axis::y}};
+    {"z", drivers::Axis::z},     {"x", drivers::Axis::x},      {"y", drivers::Axis::y},
+    {"tip", drivers::Axis::tip}, {"tilt", drivers::Axis::tilt}};
 
 void read_motion(Section& s, drivers::AxisMotionSettings& m) {
     const drivers::AxisMotionSettings d;
@@ -194,7 +195,7 @@ StageConfig read_stage(Section& top, const model::SignalScene& scene) {
     std::vector<Section> tables = s.tables("axis");
     s.finish();
     StageConfig stage;
-    std::vector<std::string> seen(3);
+    std::vector<std::string> seen(5);  // by drivers::Axis
     for (auto& t : tables) {
         AxisConfig a = read_axis(t, scene);
         auto& first = seen[static_cast<std::size_t>(a.motion.axis)];
@@ -210,6 +211,24 @@ StageConfig read_stage(Section& top, const model::SignalScene& scene) {
             "a z (focus) axis is required: add [[stage.axis]] with axis = \"z\"";
         if (!present) fail(Origin{top.where().file, 0, 0}, "stage.axis", msg);
         s.fail_key("axis", msg);
+    }
+    // The lateral actuator (focus.align) is a pair: x with y (a fiber stage), or tip with
+    // tilt (a beam-steering mirror), never both.
+    const auto pair = [&](std::size_t a, std::size_t b, const char* what) {
+        if (seen[a].empty() != seen[b].empty()) {
+            s.fail_key("axis", fmt::format("{} needs both axes: {} is configured without {}", what,
+                                           drivers::to_string(static_cast<drivers::Axis>(
+                                               seen[a].empty() ? b : a)),
+                                           drivers::to_string(static_cast<drivers::Axis>(
+                                               seen[a].empty() ? a : b))));
+        }
+    };
+    pair(1, 2, "a fiber centring stage");
+    pair(3, 4, "a beam-steering mirror");
+    if (!seen[1].empty() && !seen[3].empty()) {
+        s.fail_key("axis",
+                   "one lateral actuator at a time: x and y (fiber stage) or tip and tilt "
+                   "(steering mirror), not both");
     }
     std::stable_sort(stage.axes.begin(), stage.axes.end(), [](const auto& x, const auto& y) {
         return static_cast<int>(x.motion.axis) < static_cast<int>(y.motion.axis);
@@ -377,6 +396,7 @@ MonitorConfig read_monitor(Section& top) {
     MonitorConfig m;
     auto& o = m.options;
     m.enabled = s.flag("enabled", m.enabled);
+    m.realign = s.flag("realign", m.realign);
     o.drift_threshold_um =
         s.number("drift_threshold_um", o.drift_threshold_um, above(0, 1e5, "um"));
     o.typical_sigma_um = s.number("typical_sigma_um", o.typical_sigma_um, above(0, 1e5, "um"));
@@ -391,6 +411,30 @@ MonitorConfig read_monitor(Section& top) {
     s.finish();
     s.checked([&] { (void)model::MisalignmentMonitor(o); });
     return m;
+}
+
+AlignmentConfig read_alignment(Section& top, const model::SignalScene& scene) {
+    Section s = top.sub("alignment");
+    AlignmentConfig a;
+    const double f = scene.optics().receiver().focal_length_m();
+    a.limit_um = s.number("limit_um", a.limit_um, above(0, 1e4, "um"));
+    a.max_rounds = s.integer_as<std::uint32_t>("max_rounds", a.max_rounds, 1, 20);
+    a.min_shots = s.integer_as<std::uint64_t>("min_shots", a.min_shots, 1, 1'000'000'000);
+    a.budget_shots =
+        s.integer_as<std::uint64_t>("budget_shots", a.budget_shots, 5, 1'000'000'000'000);
+    if (a.budget_shots < 5 * a.min_shots) {
+        s.fail_key("budget_shots",
+                   fmt::format("value {} is out of range; allowed range: [{}, 1e12] (at least "
+                               "5 * min_shots: five positions)",
+                               a.budget_shots, 5 * a.min_shots));
+    }
+    a.max_offset_um = s.number("max_offset_um", a.max_offset_um, above(0, 1e5, "um"));
+    a.steps_um = s.numbers("steps_um", Range{0, 1e4, true, false, "um"}, a.steps_um);
+    if (a.steps_um.empty()) s.fail_key("steps_um", "needs at least one step");
+    a.q_um = s.numbers("q_um", open(-0.1e6 * f, 0.1e6 * f, "um (|q| < f/10)"), a.q_um);
+    if (a.q_um.empty()) s.fail_key("q_um", "needs at least one offset");
+    s.finish();
+    return a;
 }
 
 // Why `path` is not a clean absolute path, or empty: "." and ".." components are refused,
@@ -480,7 +524,7 @@ Config build(const toml::table& root, const Context& ctx) {
     toml::table out;
     Section top = make_section(ctx, &root, "", out, Origin{ctx.file(), 0, 0});
     top.allow({"receiver", "fiber", "beam", "laser", "sampling", "detector", "sky", "atmosphere",
-               "stage", "trigger", "digitizer", "acquisition", "calibration", "monitor", "api",
+               "stage", "trigger", "digitizer", "acquisition", "calibration", "monitor", "alignment", "api",
                "service", "logging", "sim"});
     top.finish();  // unknown sections first
 
@@ -562,6 +606,7 @@ Config build(const toml::table& root, const Context& ctx) {
     c.digitizer = read_digitizer(top, c.scene);
     c.calibration = read_calibration(top, c.scene, c.stage.axes.front().motion);
     c.monitor = read_monitor(top);
+    c.alignment = read_alignment(top, c.scene);
     c.api = read_api(top);
 
     Section sv = top.sub("service");

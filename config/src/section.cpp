@@ -278,6 +278,15 @@ std::vector<double> Section::numbers(std::string_view key, const Range& r) {
     return v;
 }
 
+std::vector<double> Section::numbers(std::string_view key, const Range& r,
+                                     std::vector<double> def) {
+    if (impl_->find(key) != nullptr) return numbers(key, r);
+    toml::array out;
+    for (const double x : def) out.push_back(x);
+    impl_->out->insert_or_assign(key, std::move(out));
+    return def;
+}
+
 std::vector<std::uint16_t> Section::u16s(std::string_view key, std::vector<std::uint16_t> def,
                                          std::int64_t lo) {
     std::vector<std::uint16_t> v = std::move(def);

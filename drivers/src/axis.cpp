@@ -10,6 +10,10 @@ std::string_view to_string(Axis a) noexcept {
             return "x";
         case Axis::y:
             return "y";
+        case Axis::tip:
+            return "tip";
+        case Axis::tilt:
+            return "tilt";
     }
     return "?";
 }

@@ -139,7 +139,20 @@ TEST(DefaultConfig, ReproducesTheReferenceScene) {
 
 TEST(DefaultConfig, AllSimulatedWithHiddenTruth) {
     const Config c = cfg::default_config();
-    ASSERT_EQ(c.stage.axes.size(), 1U);
+    ASSERT_EQ(c.stage.axes.size(), 3U);
+    // The fiber centring axes of focus.align: centred at 0, symmetric soft limits and travel.
+    for (std::size_t i : {1U, 2U}) {
+        const auto& a = c.stage.axes[i];
+        EXPECT_EQ(a.motion.axis, i == 1 ? lidar::drivers::Axis::x : lidar::drivers::Axis::y);
+        EXPECT_EQ(a.driver.name, "sim");
+        EXPECT_EQ(a.motion.min_um, -a.motion.max_um);
+        EXPECT_GT(a.motion.max_um, 0.0);
+    }
+    EXPECT_TRUE(contains(c.effective_toml, "travel_min_um = -2000.0"));
+    EXPECT_TRUE(contains(c.effective_toml, "travel_max_um = 2000.0"));
+    EXPECT_TRUE(contains(c.effective_toml, "start_position_um = 0.0"));
+    EXPECT_FALSE(c.monitor.realign);
+    EXPECT_EQ(c.alignment.limit_um, 20.0);
     const auto& z = c.stage.axes[0];
     EXPECT_EQ(z.driver.name, "sim");
     EXPECT_EQ(z.driver.backend, "sim");
@@ -375,13 +388,13 @@ TEST(Errors, DuplicateAxis) {
     const std::string second = "[[stage.axis]]\naxis = \"z\"\ndriver = \"sim\"\n\n";
     text.insert(at, second);
     const auto e = error_of(text);
-    EXPECT_EQ(e.key(), "stage.axis.1.axis");
+    EXPECT_EQ(e.key(), "stage.axis.3.axis");
     EXPECT_EQ(e.line(), line_of(text, second) + 1);
     EXPECT_TRUE(contains(e.message(), "duplicate axis z")) << e.what();
 }
 
 TEST(Errors, NoZAxis) {
-    const std::string text = replace(default_text(), "axis = \"z\"", "axis = \"x\"");
+    const std::string text = replace(default_text(), "axis = \"z\"", "axis = \"tip\"");
     const auto e = error_of(text);
     EXPECT_EQ(e.key(), "stage.axis");
     EXPECT_TRUE(contains(e.message(), "z (focus) axis is required")) << e.what();
@@ -454,12 +467,42 @@ TEST(Overrides, NumberStringBoolArray) {
 }
 
 TEST(Overrides, AxisIndexAppends) {
-    const Config c = cfg::default_config({"stage.axis.1.axis=x", "stage.axis.1.driver=sim",
-                                          "stage.axis.1.min_um=-200", "stage.axis.1.max_um=200"});
-    ASSERT_EQ(c.stage.axes.size(), 2U);
+    // The default has three axes: index 3 appends a fourth (here the lateral pair's rules
+    // then refuse a tip without its tilt); index 1 changes the x axis.
+    const auto e = error_of(default_text(), {"stage.axis.3.axis=tip", "stage.axis.3.driver=sim"});
+    EXPECT_TRUE(contains(e.message(), "tip is configured without tilt")) << e.what();
+    const Config c =
+        cfg::default_config({"stage.axis.1.min_um=-200", "stage.axis.1.max_um=200"});
+    ASSERT_EQ(c.stage.axes.size(), 3U);
     EXPECT_EQ(c.stage.axes[0].motion.axis, lidar::drivers::Axis::z);
     EXPECT_EQ(c.stage.axes[1].motion.axis, lidar::drivers::Axis::x);
     EXPECT_EQ(c.stage.axes[1].motion.max_um, 200.0);
+}
+
+TEST(Errors, LateralAxesComeInPairsAndOneActuatorAtATime) {
+    // x without y.
+    const auto lone = error_of(replace(default_text(), "axis = \"y\"", "axis = \"tilt\""));
+    EXPECT_TRUE(contains(lone.message(), "needs both axes")) << lone.what();
+    // A mirror (tip and tilt) beside the fiber stage.
+    const auto both = error_of(default_text(), {"stage.axis.3.axis=tip", "stage.axis.3.driver=sim",
+                                                "stage.axis.4.axis=tilt", "stage.axis.4.driver=sim"});
+    EXPECT_TRUE(contains(both.message(), "one lateral actuator at a time")) << both.what();
+    // A mirror instead of the stage is fine.
+    std::string mirror = replace(default_text(), "axis = \"x\"", "axis = \"tip\"");
+    mirror = replace(mirror, "axis = \"y\"", "axis = \"tilt\"");
+    const Config m = cfg::parse(mirror, "mirror.toml");
+    EXPECT_EQ(m.stage.axes[1].motion.axis, lidar::drivers::Axis::tip);
+    EXPECT_EQ(m.stage.axes[2].motion.axis, lidar::drivers::Axis::tilt);
+}
+
+TEST(Errors, AlignmentKeysAreRanged) {
+    EXPECT_EQ(error_of(default_text(), {"alignment.limit_um=0"}).key(), "alignment.limit_um");
+    EXPECT_EQ(error_of(default_text(), {"alignment.max_rounds=0"}).key(), "alignment.max_rounds");
+    EXPECT_TRUE(contains(error_of(default_text(), {"alignment.steps_um=[]"}).message(),
+                         "at least one step"));
+    EXPECT_EQ(error_of(default_text(), {"alignment.q_um=[1e9]"}).key(), "alignment.q_um[0]");
+    EXPECT_TRUE(contains(error_of(default_text(), {"alignment.budget_shots=400", "alignment.min_shots=100"}).message(),
+                         "5 * min_shots"));
 }
 
 TEST(Overrides, UnknownKeyNamesSet) {

@@ -37,16 +37,20 @@ std::unique_ptr<Digitizer> SimBackend::make_digitizer(SimDigitizerSettings setti
                                                       const Post& post) {
     settings.truth = s_.truth;
     // The carriage's physical position, as the fiber sees it.
-    std::shared_ptr<SimStageMechanism> z, x, y;
+    std::shared_ptr<SimStageMechanism> z, x, y, tip, tilt;
     for (auto& [axis, m] : mechanisms_) {
         if (axis == Axis::z) z = m;
         if (axis == Axis::x) x = m;
         if (axis == Axis::y) y = m;
+        if (axis == Axis::tip) tip = m;
+        if (axis == Axis::tilt) tilt = m;
     }
     if (z) {
-        settings.position = [z, x, y] {
-            return FiberPosition{z->physical_position_um(), x ? x->physical_position_um() : 0.0,
-                                 y ? y->physical_position_um() : 0.0};
+        settings.position = [z, x, y, tip, tilt] {
+            const auto at = [](const std::shared_ptr<SimStageMechanism>& m) {
+                return m ? m->physical_position_um() : 0.0;
+            };
+            return FiberPosition{z->physical_position_um(), at(x), at(y), at(tip), at(tilt)};
         };
     }
     if (trigger_ != nullptr) settings.pulse_counter = trigger_->pulse_counter();

@@ -141,8 +141,9 @@ struct SimDigitizer::Impl {
         a.q_m = settings.truth.sign * (p.z_um - settings.truth.s0_um) * 1e-6;
         a.fiber_dx_m = settings.truth.fiber_dx_m + p.x_um * 1e-6;
         a.fiber_dy_m = settings.truth.fiber_dy_m + p.y_um * 1e-6;
-        a.tilt_x_rad = settings.truth.tilt_x_rad;
-        a.tilt_y_rad = settings.truth.tilt_y_rad;
+        // A mirror turned by theta turns the reflected beam by 2 theta.
+        a.tilt_x_rad = settings.truth.tilt_x_rad + 2e-6 * p.tip_urad;
+        a.tilt_y_rad = settings.truth.tilt_y_rad + 2e-6 * p.tilt_urad;
         return a;
     }
 

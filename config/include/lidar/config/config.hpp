@@ -95,9 +95,25 @@ struct CalibrationConfig {
     double max_dynamic_range = 1e3;
 };
 
+// [alignment]: focus.align (docs/CALIBRATION.md, "Lateral alignment").
+struct AlignmentConfig {
+    // Aligned when the lateral offset (decentre-equivalent) is at most max(limit_um, 2 sigma).
+    double limit_um = 20.0;
+    std::uint32_t max_rounds = 3;          // lateral scans (each but the last may move)
+    std::uint64_t budget_shots = 200'000;  // per lateral scan (five positions)
+    std::uint64_t min_shots = 100;         // per position
+    double max_offset_um = 1500.0;         // search radius of the lateral fit
+    // Candidates of the scan's cross (decentre-equivalent um) and of its fiber offset q (um).
+    std::vector<double> steps_um{100.0, 200.0, 300.0, 450.0};
+    std::vector<double> q_um{0.0, 1000.0, 2000.0};
+};
+
 // [monitor]
 struct MonitorConfig {
     bool enabled = true;
+    // A lateral alarm starts focus.align by itself (never while an operation runs, a fault
+    // is latched or the laser is inhibited or disarmed).
+    bool realign = false;
     model::MonitorOptions options;  // drift threshold, typical sigma, cycle, false alarms
     double dither_um = 250.0;       // dither cycle: profiles at s_op - d, s_op, s_op + d
     std::uint32_t shots_per_position = 40000;  // per dither profile
@@ -144,6 +160,7 @@ struct Config {
     AcquisitionConfig acquisition;
     CalibrationConfig calibration;
     MonitorConfig monitor;
+    AlignmentConfig alignment;
     ApiConfig api;
     std::filesystem::path state_dir = "/var/lib/lidar-focusd";  // [service] state_dir
     LoggingConfig logging;

@@ -124,6 +124,8 @@ class Section {
     std::size_t choice_index(std::string_view key, std::optional<std::size_t> def,
                              const std::vector<std::string_view>& names);
     std::vector<double> numbers(std::string_view key, const Range& r);
+    // The same with a default for a missing key (written to the effective configuration).
+    std::vector<double> numbers(std::string_view key, const Range& r, std::vector<double> def);
     std::vector<std::uint16_t> u16s(std::string_view key, std::vector<std::uint16_t> def,
                                     std::int64_t lo);
 

@@ -18,7 +18,10 @@
 
 namespace lidar::drivers {
 
-enum class Axis : std::uint8_t { z = 0, x = 1, y = 2 };
+// z: the focus axis; x, y: centring axes carrying the fiber (micrometres); tip, tilt: a
+// beam-steering mirror's two angles (microradians: the "_um" of an axis's settings and
+// positions then reads urad).
+enum class Axis : std::uint8_t { z = 0, x = 1, y = 2, tip = 3, tilt = 4 };
 std::string_view to_string(Axis a) noexcept;
 
 // One poll of the controller.

@@ -46,6 +46,9 @@ struct FiberPosition {
     double z_um = 0.0;  // focus axis
     double x_um = 0.0;  // centring axes (0 where the stage has none)
     double y_um = 0.0;
+    // A beam-steering mirror's angles, microradians: the beam turns by twice each.
+    double tip_urad = 0.0;
+    double tilt_urad = 0.0;
 };
 
 // The hidden truth of the simulated receiver.
