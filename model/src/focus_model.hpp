@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "gate_kernel.hpp"
+#include "lidar/model/efficiency.hpp"
 #include "lidar/model/focus.hpp"
 
 namespace lidar::model::detail {
@@ -47,6 +48,9 @@ class ShapeModel {
     [[nodiscard]] double max_abs_q_m() const noexcept;
 
   private:
+    void centroids_on_grid(const ExactModel& model, double z_min, std::span<double> h,
+                           std::vector<unsigned char>& known, std::uint64_t& evaluations) const;
+
     FocusInstrument instrument_;
     std::vector<std::size_t> bins_;
     std::vector<GateKernel> kernels_;

@@ -440,49 +440,17 @@ Solution refine(Engine& e, Point start, double tol) {
     return out;
 }
 
-}  // namespace
-
-void LateralOptions::validate() const {
-    focus.validate();
-    if (!std::isfinite(s0_guess_um)) option_error("lateral.s0_guess_um", s0_guess_um, "finite");
-    if (!(std::isfinite(s0_prior_sigma_um) && s0_prior_sigma_um >= 0.0))
-        option_error("lateral.s0_prior_sigma_um", s0_prior_sigma_um, "finite and >= 0 um");
-    if (!(max_offset_um > 0.0 && max_offset_um <= 1e5))
-        option_error("lateral.max_offset_um", max_offset_um, "in (0, 1e5] um");
-}
-
-LateralFit fit_lateral(const FocusInstrument& inst, LateralActuator actuator,
-                       std::span<const Profile> profiles,
-                       std::span<const LateralPosition> positions, const LateralOptions& options) {
-    options.validate();
-    if (positions.size() != profiles.size()) {
-        input_error("lateral positions: " + std::to_string(positions.size()) + " for " +
-                    std::to_string(profiles.size()) + " profiles");
-    }
-    bool distinct = false;
-    for (std::size_t k = 0; k < positions.size(); ++k) {
-        if (!std::isfinite(positions[k].x) || !std::isfinite(positions[k].y))
-            input_error("lateral position " + std::to_string(k) + " is not finite");
-        distinct = distinct || positions[k].x != positions.front().x ||
-                   positions[k].y != positions.front().y;
-    }
-    detail::PreparedFit prep = detail::prepare_fit(inst, profiles, options.focus, false);
-    if (!distinct) input_error("lateral positions: at least two must differ");
-    const double tol = prep.eta_tolerance;
-    LateralFit out;
-    out.profiles = std::move(prep.profiles);
-    out.fit_bins = prep.bins.size();
-    const std::size_t K = profiles.size();
-
-    // 1. A coarse polar grid of e_0 around the origin at the guessed s0, on every eighth
-    // bin with a loose tolerance and H tabulated in r (only the basin is wanted), then a
-    // pattern search on the same tables down to 5 um.
-    Engine coarse(inst, actuator, true, profiles, positions, prep, 8, options.s0_guess_um,
-                  options.s0_prior_sigma_um);
+// The start of the lateral fit: a coarse polar grid of e_0 around the origin at the guessed
+// s0, with H tabulated in r and a loose tolerance (only the basin is wanted), then a pattern
+// search on the same tables down to 5 um.
+Point coarse_start(Engine& coarse, const FocusInstrument& inst, LateralActuator actuator,
+                   std::span<const LateralPosition> positions, const LateralOptions& options,
+                   double tol) {
     const double rmax = options.max_offset_um * 1e-6;
     double reach = 0.0;  // the largest |D(p_k)|
-    for (std::size_t k = 0; k < K; ++k) {
-        const double w = inst.optics.receiver().focal_length_m() + coarse.q_m(k, options.s0_guess_um);
+    for (std::size_t k = 0; k < positions.size(); ++k) {
+        const double w =
+            inst.optics.receiver().focal_length_m() + coarse.q_m(k, options.s0_guess_um);
         reach = std::max(reach, std::hypot(decentre_equivalent_m(actuator, positions[k].x, w),
                                            decentre_equivalent_m(actuator, positions[k].y, w)));
     }
@@ -519,6 +487,47 @@ LateralFit fit_lateral(const FocusInstrument& inst, LateralActuator actuator,
             }
         }
     }
+    return best;
+}
+
+}  // namespace
+
+void LateralOptions::validate() const {
+    focus.validate();
+    if (!std::isfinite(s0_guess_um)) option_error("lateral.s0_guess_um", s0_guess_um, "finite");
+    if (!(std::isfinite(s0_prior_sigma_um) && s0_prior_sigma_um >= 0.0))
+        option_error("lateral.s0_prior_sigma_um", s0_prior_sigma_um, "finite and >= 0 um");
+    if (!(max_offset_um > 0.0 && max_offset_um <= 1e5))
+        option_error("lateral.max_offset_um", max_offset_um, "in (0, 1e5] um");
+}
+
+LateralFit fit_lateral(const FocusInstrument& inst, LateralActuator actuator,
+                       std::span<const Profile> profiles,
+                       std::span<const LateralPosition> positions, const LateralOptions& options) {
+    options.validate();
+    if (positions.size() != profiles.size()) {
+        input_error("lateral positions: " + std::to_string(positions.size()) + " for " +
+                    std::to_string(profiles.size()) + " profiles");
+    }
+    bool distinct = false;
+    for (std::size_t k = 0; k < positions.size(); ++k) {
+        if (!std::isfinite(positions[k].x) || !std::isfinite(positions[k].y))
+            input_error("lateral position " + std::to_string(k) + " is not finite");
+        distinct = distinct || positions[k].x != positions.front().x ||
+                   positions[k].y != positions.front().y;
+    }
+    detail::PreparedFit prep = detail::prepare_fit(inst, profiles, options.focus, false);
+    if (!distinct) input_error("lateral positions: at least two must differ");
+    const double tol = prep.eta_tolerance;
+    LateralFit out;
+    out.profiles = std::move(prep.profiles);
+    out.fit_bins = prep.bins.size();
+    const std::size_t K = profiles.size();
+
+    // 1. The basin: a coarse search on every eighth bin.
+    Engine coarse(inst, actuator, true, profiles, positions, prep, 8, options.s0_guess_um,
+                  options.s0_prior_sigma_um);
+    const Point best = coarse_start(coarse, inst, actuator, positions, options, tol);
 
     // 2. Fisher scoring on every fit bin at the fit's tolerance.
     Engine fine(inst, actuator, true, profiles, positions, prep, 1, options.s0_guess_um,

@@ -87,12 +87,41 @@ double ShapeModel::max_abs_q_m() const noexcept {
     return 0.5 * instrument_.optics.receiver().focal_length_m() * (1.0 - 1e-9);
 }
 
-// size-exception: one rule switch over the three quadratures, a line over the limit.
+// A misaligned receiver's eta costs a 2-D quadrature per altitude: its centroids come from
+// ExactModel::on_grid, whose verified interpolation in 1/z is 1.5 to 6 times cheaper here
+// than the adaptive sampling of shape() (docs/MODEL.md, "Dense grids"). Fills the bins not
+// yet known (known[j] == 0) and marks them known.
+void ShapeModel::centroids_on_grid(const ExactModel& model, double z_min, std::span<double> h,
+                                   std::vector<unsigned char>& known,
+                                   std::uint64_t& evaluations) const {
+    std::vector<std::size_t> open;
+    std::vector<double> nodes;
+    for (std::size_t j = 0; j < kernels_.size(); ++j) {
+        if (known[j] != 0) continue;
+        if (node_[j] > z_min) {
+            open.push_back(j);
+            nodes.push_back(node_[j]);
+        } else {
+            h[j] = 0.0;
+            known[j] = 1;
+        }
+    }
+    if (nodes.size() < 64) return;  // too few for a grid: shape() samples them
+    const std::vector<EfficiencyResult> values = model.on_grid(nodes);
+    for (std::size_t t = 0; t < open.size(); ++t) {
+        h[open[t]] = values[t].eta;
+        known[open[t]] = 1;
+    }
+    evaluations += nodes.size();
+}
+
 bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
                        std::uint64_t& evaluations) const {
     return shape(AlignmentValues{.q_m = q_m}, rule, eta_tolerance, h, evaluations);
 }
 
+// size-exception: the three passes (full capture, centroids, gate averages) share the
+// per-bin state; a few lines over the limit.
 bool ShapeModel::shape(const AlignmentValues& alignment, Rule rule, double eta_tolerance,
                        std::span<double> h, std::uint64_t& evaluations,
                        std::span<double> centroid) const {
@@ -144,31 +173,7 @@ bool ShapeModel::shape(const AlignmentValues& alignment, Rule rule, double eta_t
             trivial[j] = known[j] = 1;
         }
     }
-    // A misaligned receiver's eta costs a 2-D quadrature per altitude: its centroids come
-    // from ExactModel::on_grid, whose verified interpolation in 1/z is 1.5 to 6 times
-    // cheaper here than the adaptive sampling below (docs/MODEL.md, "Dense grids").
-    if (!scene.alignment().is_coaxial()) {
-        std::vector<std::size_t> open;
-        std::vector<double> nodes;
-        for (std::size_t j = 0; j < n; ++j) {
-            if (known[j] != 0) continue;
-            if (node_[j] > z_min) {
-                open.push_back(j);
-                nodes.push_back(node_[j]);
-            } else {
-                h[j] = 0.0;
-                known[j] = 1;
-            }
-        }
-        if (nodes.size() >= 64) {
-            const std::vector<EfficiencyResult> values = model.on_grid(nodes);
-            for (std::size_t t = 0; t < open.size(); ++t) {
-                h[open[t]] = values[t].eta;
-                known[open[t]] = 1;
-            }
-            evaluations += nodes.size();
-        }
-    }
+    if (!scene.alignment().is_coaxial()) centroids_on_grid(model, z_min, h, known, evaluations);
     const double fill_tol = 0.1 * eta_tolerance;
     const auto sample = [&](std::size_t j) {
         if (known[j] == 0) {
