@@ -15,6 +15,7 @@ add_library(lidar_daemon_core STATIC
   src/instrument_stage.cpp
   src/instrument_acquire.cpp
   src/instrument_calibrate.cpp
+  src/instrument_align.cpp
   src/instrument_monitor.cpp
   src/api_server.cpp
   src/methods.cpp

@@ -49,6 +49,49 @@ json::object to_json(const CalibrationRecord& r, json::storage_ptr sp) {
     o["shots_per_position"] = r.shots_per_position;
     o["duration_s"] = r.duration_s;
     o["position_um"] = r.stage_position_um;
+    o["operation"] = r.operation;
+    const auto finite = [](double x) { return std::isfinite(x) ? json::value(x) : json::value(); };
+    if (std::isfinite(r.lateral_offset_um)) {
+        json::object l(o.storage());
+        l["offset_um"] = r.lateral_offset_um;
+        l["sigma_um"] = finite(r.lateral_sigma_um);
+        l["upper_um"] = finite(r.lateral_upper_um);
+        l["note"] =
+            "from z scans: the size of the offset only, not its direction, and not a fiber "
+            "decentre from a beam tilt";
+        o["lateral"] = std::move(l);
+    } else {
+        o["lateral"] = nullptr;
+    }
+    if (r.alignment) {
+        const AlignmentRecord& a = *r.alignment;
+        json::object j(o.storage());
+        j["actuator"] = a.actuator;
+        j["verdict"] = a.verdict;
+        j["reason"] = a.reason;
+        j["limit_um"] = finite(a.limit_um);
+        j["residual_um"] = finite(a.residual_um);
+        j["residual_sigma_um"] = finite(a.residual_sigma_um);
+        json::array rounds(o.storage());
+        for (const AlignRound& x : a.rounds) {
+            json::object ro(o.storage());
+            ro["actuator_x_um"] = x.actuator_x;
+            ro["actuator_y_um"] = x.actuator_y;
+            ro["lateral_x_um"] = x.offset_x_um;
+            ro["lateral_y_um"] = x.offset_y_um;
+            ro["sigma_um"] = finite(x.sigma_um);
+            ro["residual_um"] = x.residual_um;
+            ro["s0_um"] = x.s0_um;
+            ro["moved_x_um"] = finite(x.moved_x);
+            ro["moved_y_um"] = finite(x.moved_y);
+            rounds.push_back(std::move(ro));
+        }
+        j["rounds"] = std::move(rounds);
+        j["capture_ranges_m"] = json::value_from(a.capture_ranges_m, o.storage());
+        j["capture_before"] = json::value_from(a.capture_before, o.storage());
+        j["capture_after"] = json::value_from(a.capture_after, o.storage());
+        o["alignment"] = std::move(j);
+    }
     return o;
 }
 
@@ -66,6 +109,8 @@ std::string_view to_string(OperationKind k) noexcept {
             return "monitor";
         case OperationKind::set_target:
             return "set_target";
+        case OperationKind::align:
+            return "align";
     }
     return "unknown";
 }
@@ -231,7 +276,8 @@ void Instrument::set_state_from_conditions(const std::string& reason) {
     InstrumentState next = InstrumentState::idle;
     if (fault_)
         next = InstrumentState::fault;
-    else if (op_ && (op_->kind == OperationKind::calibrate || op_->kind == OperationKind::set_target))
+    else if (op_ && (op_->kind == OperationKind::calibrate || op_->kind == OperationKind::set_target ||
+                     op_->kind == OperationKind::align))
         next = InstrumentState::calibrating;
     else if (op_ && (op_->kind == OperationKind::acquire || op_->kind == OperationKind::monitor))
         next = InstrumentState::acquiring;
@@ -426,6 +472,7 @@ std::uint64_t Instrument::begin_operation(OperationKind kind, SessionId origin) 
 
 void Instrument::progress(double fraction, std::string step, double remaining_s) {
     if (!op_) return;
+    fraction = op_->progress_base + op_->progress_span * fraction;
     op_->fraction = fraction;
     op_->step = std::move(step);
     op_->remaining_s = remaining_s;

@@ -27,6 +27,7 @@
 #include <lidar/drivers/stage.hpp>
 #include <lidar/drivers/trigger.hpp>
 #include <lidar/model/focus.hpp>
+#include <lidar/model/lateral.hpp>
 #include <lidar/model/monitor.hpp>
 #include <lidar/proto/message.hpp>
 #include <lidar/proto/result.hpp>
@@ -47,8 +48,16 @@ std::string_view to_string(InstrumentState s) noexcept;
 
 // The long operations. Each has an id, progress, a cancel and exactly one completion
 // (operation.done; moves and homing: stage.move_done), and shows in status.operation.
-enum class OperationKind : std::uint8_t { move, home, acquire, calibrate, monitor, set_target };
-// "move", "home", "acquire", "calibrate", "monitor", "set_target" (the API's "kind").
+enum class OperationKind : std::uint8_t {
+    move,
+    home,
+    acquire,
+    calibrate,
+    monitor,
+    set_target,
+    align
+};
+// "move", "home", "acquire", "calibrate", "monitor", "set_target", "align" (the API's "kind").
 std::string_view to_string(OperationKind k) noexcept;
 
 // The API's calibration result object (API.md, focus.calibrate).
@@ -109,6 +118,11 @@ class Instrument {
         std::optional<double> target_q_um;
     };
     proto::Result<boost::json::object> calibrate(const CalibrateRequest& request, SessionId origin);
+    struct AlignRequest {
+        std::optional<std::uint32_t> max_rounds;
+        std::optional<double> limit_um;
+    };
+    proto::Result<boost::json::object> align(const AlignRequest& request, SessionId origin);
     proto::Result<boost::json::object> cancel(std::optional<std::int64_t> operation);
     proto::Result<boost::json::object> set_target(model::TargetMode mode,
                                                   std::optional<double> q_um, SessionId origin);
@@ -154,17 +168,31 @@ class Instrument {
     std::uint64_t begin_operation(OperationKind kind, SessionId origin);
     void progress(double fraction, std::string step, double remaining_s);
     void finish_operation(proto::Result<boost::json::object> result);
+    [[nodiscard]] std::optional<proto::RpcError> start_focus_scan(
+        const std::optional<std::vector<double>>& positions, std::uint32_t shots_per_position,
+        std::optional<double> s0_guess_um = std::nullopt);
     void calibration_step();
     void calibration_fit();
-    void fit_on_worker(
-        const model::FocusOptions& options,
-        std::function<void(std::optional<model::FocusFit>, const std::string&)> done);
+    // A focus fit and, unless it saw saturated data, the z scan's estimate of the lateral
+    // offset's size.
+    struct FocusOutcome {
+        std::optional<model::FocusFit> fit;
+        std::optional<model::LateralMagnitude> lateral;
+        std::string error;  // why the fit refused the data, when fit is empty
+    };
+    void fit_on_worker(const model::FocusOptions& options, std::function<void(FocusOutcome)> done);
     // Misalignment monitoring: every monitor.cycle_s a dither cycle (profiles at the
     // operating point and +- dither_um) is fitted and fed to the CUSUM detectors.
     void schedule_monitor_cycle();
     void start_monitor_cycle();
     void monitor_fit();
     void calibration_target(double s0_um, double sigma_um, const boost::json::object& fit);
+    // focus.align: after each focus calibration (saved), the next lateral scan or the end.
+    void align_next();
+    void align_scan_step();
+    void align_fit();
+    void align_move(const model::LateralFit& fit);
+    void align_finish(std::string verdict, std::string reason);
     void run_acquisition(std::uint32_t shots, bool record,
                          std::function<void(drivers::Result<drivers::AcquiredProfile>)> done);
     void move_target_for(double s0_um, model::TargetMode mode, std::optional<double> q_um,

@@ -104,8 +104,7 @@ proto::Result<json::object> Instrument::acquire(std::optional<std::uint32_t> sho
         n, record.value_or(true), [this, id](drivers::Result<drivers::AcquiredProfile> p) {
             if (!op_ || op_->id != id) return;
             if (!p) {
-                if (p.error().code == drivers::errc::disconnected ||
-                    p.error().code == drivers::errc::protocol) {
+                if (is_digitizer_link_fault(p.error())) {
                     latch_fault(p.error(), "digitizer");
                     return;
                 }

@@ -11,6 +11,18 @@ namespace lidar::daemon {
 
 // --- focus calibration ------------------------------------------------------------------
 
+namespace {
+
+// The z scan's lateral estimate into a record.
+void set_lateral(CalibrationRecord& rec, const std::optional<model::LateralMagnitude>& l) {
+    if (!l) return;
+    rec.lateral_offset_um = l->offset_um;
+    rec.lateral_sigma_um = l->sigma_um;
+    rec.lateral_upper_um = l->upper_um;
+}
+
+}  // namespace
+
 proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& request,
                                                   SessionId origin) {
     if (auto refused = refuse_new_operation()) return *refused;
@@ -37,10 +49,30 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
     op_->target = request.target.value_or(cfg_.calibration.target);
     op_->target_q_um = request.target_q_um ? request.target_q_um
                                            : std::optional<double>(cfg_.calibration.target_q_um);
+    if (auto refused = start_focus_scan(
+            positions, request.shots_per_position.value_or(cfg_.calibration.shots_per_position))) {
+        op_.reset();
+        set_state_from_conditions("calibration refused");
+        return *refused;
+    }
+    json::object r;
+    r["operation"] = id;
+    return r;
+}
+
+// Starts the focus scan of the running operation (calibrate, align): the given positions,
+// or a plan around s0_guess computed off the loop; then calibration_step(). Refuses (and
+// starts nothing) when the planned range does not fit the z soft limits.
+std::optional<RpcError> Instrument::start_focus_scan(
+    const std::optional<std::vector<double>>& positions, std::uint32_t shots_per_position,
+    std::optional<double> s0_guess_um) {
+    op_->positions_um.clear();
+    op_->shots.clear();
+    op_->profiles.clear();
+    op_->index = 0;
     if (positions) {
         op_->positions_um = *positions;
-        op_->shots.assign(positions->size(),
-                          request.shots_per_position.value_or(cfg_.calibration.shots_per_position));
+        op_->shots.assign(positions->size(), shots_per_position);
         progress(0.0, "moving", 0.0);
         calibration_step();
     } else {
@@ -48,6 +80,7 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
         // off the loop.
         progress(0.0, "planning", 0.0);
         model::PlanOptions plan = cfg_.calibration.plan;
+        if (s0_guess_um) plan.s0_guess_um = *s0_guess_um;
         // Candidate positions s = s0_guess + sign * q stay inside the soft limits, with room
         // for the backlash approach.
         const auto& motion = dev_->stage->settings(Axis::z);
@@ -59,8 +92,6 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
         plan.q_min_m = std::max(plan.q_min_m, std::min(q_a, q_b));
         plan.q_max_m = std::min(plan.q_max_m, std::max(q_a, q_b));
         if (!(plan.q_max_m > plan.q_min_m + plan.q_step_m)) {
-            op_.reset();
-            set_state_from_conditions("calibration refused");
             return rpc(
                 proto::kInvalidParams,
                 fmt::format("the scan range around s0_guess {} um does not fit the z soft limits "
@@ -68,6 +99,7 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
                             plan.s0_guess_um, motion.min_um, motion.max_um));
         }
         auto scene = cfg_.scene;
+        const std::uint64_t id = op_->id;
         asio::post(workers_, [this, id, plan, scene] {
             std::optional<model::FocusPlan> result;
             std::string error;
@@ -95,9 +127,7 @@ proto::Result<json::object> Instrument::calibrate(const CalibrateRequest& reques
             });
         });
     }
-    json::object r;
-    r["operation"] = id;
-    return r;
+    return std::nullopt;
 }
 
 void Instrument::calibration_step() {
@@ -157,8 +187,7 @@ void Instrument::calibration_step() {
                     shots, true, [this, id, position](drivers::Result<drivers::AcquiredProfile> p) {
                         if (!op_ || op_->id != id) return;
                         if (!p) {
-                            if (p.error().code == drivers::errc::disconnected ||
-                                p.error().code == drivers::errc::protocol) {
+                            if (is_digitizer_link_fault(p.error())) {
                                 latch_fault(p.error(), "digitizer");
                                 return;
                             }
@@ -167,17 +196,7 @@ void Instrument::calibration_step() {
                                                  : device_rpc(p.error()));
                             return;
                         }
-                        const auto& a = p.value();
-                        model::Profile prof;
-                        const bool pc = !a.photon_counts.empty();
-                        prof.kind =
-                            pc ? model::DetectorKind::photon_counting : model::DetectorKind::analog;
-                        prof.shots = a.shots;
-                        prof.bin_width_m = a.bin_width_m;
-                        prof.first_bin_range_m = a.first_bin_range_m;
-                        prof.stage_position_um = position;
-                        prof.values = pc ? a.photon_counts : a.analog_mv;
-                        op_->profiles.push_back(std::move(prof));
+                        op_->profiles.push_back(to_model_profile(p.value(), position));
                         ++op_->index;
                         calibration_step();
                     });
@@ -188,21 +207,21 @@ void Instrument::calibration_step() {
 // Fits the running operation's profiles on the worker pool. `done` runs on the loop, with
 // the fit or the reason it was refused, only while that operation is still current; a
 // cancelled one ends here instead.
-void Instrument::fit_on_worker(
-    const model::FocusOptions& options,
-    std::function<void(std::optional<model::FocusFit>, const std::string&)> done) {
+void Instrument::fit_on_worker(const model::FocusOptions& options,
+                               std::function<void(FocusOutcome)> done) {
     const std::uint64_t id = op_->id;
     asio::post(workers_, [this, id, profiles = op_->profiles, sign = cfg_.calibration.plan.sign,
                           scene = cfg_.scene, options, done = std::move(done)]() mutable {
-        std::optional<model::FocusFit> fit;
-        std::string error;
+        FocusOutcome out;
+        const auto inst = model::FocusInstrument::of(scene, sign);
         try {
-            fit = model::fit_focus(model::FocusInstrument::of(scene, sign), profiles, options);
+            out.fit = model::fit_focus(inst, profiles, options);
+            if (out.fit->verdict != model::FocusVerdict::saturated)
+                out.lateral = model::estimate_lateral_magnitude(inst, profiles, out.fit->s0_um, options);
         } catch (const std::exception& e) {
-            error = e.what();
+            out.error = e.what();
         }
-        asio::post(io_, [this, id, fit = std::move(fit), error = std::move(error),
-                         done = std::move(done)]() mutable {
+        asio::post(io_, [this, id, out = std::move(out), done = std::move(done)]() mutable {
             if (!op_ || op_->id != id) return;
             if (op_->cancelled) {
                 finish_operation(rpc(proto::kCancelled, op_->kind == OperationKind::monitor
@@ -210,7 +229,7 @@ void Instrument::fit_on_worker(
                                                             : "calibration cancelled"));
                 return;
             }
-            done(std::move(fit), error);
+            done(std::move(out));
         });
     });
 }
@@ -219,12 +238,14 @@ void Instrument::calibration_fit() {
     progress(static_cast<double>(op_->positions_um.size()) /
                  static_cast<double>(op_->positions_um.size() + 1),
              "fitting", 0.0);
-    fit_on_worker({}, [this](std::optional<model::FocusFit> fit, const std::string& error) {
+    fit_on_worker({}, [this](FocusOutcome outcome) {
+        const std::optional<model::FocusFit>& fit = outcome.fit;
         if (!fit) {
             finish_operation(
-                rpc(proto::kInvalidParams, "the focus fit refused the data: " + error));
+                rpc(proto::kInvalidParams, "the focus fit refused the data: " + outcome.error));
             return;
         }
+        op_->lateral = outcome.lateral;
         spdlog::info("focus fit: s0 = {:.2f} um, sigma {:.2f} um, verdict {}", fit->s0_um,
                      fit->sigma_um, model::to_string(fit->verdict));
         json::object f;
@@ -263,6 +284,8 @@ void Instrument::calibration_fit() {
             rec.duration_s = r.at("duration_s").to_number<double>();
             rec.stage_position_um = dev_->stage->snapshot(Axis::z).position_um.value_or(
                 std::numeric_limits<double>::quiet_NaN());
+            set_lateral(rec, op_->lateral);
+            r["lateral"] = to_json(rec).at("lateral");
             history_.push_back(rec);
             save_calibration_then_finish(rec, std::move(r));
             return;
@@ -331,6 +354,12 @@ void Instrument::save_calibration_then_finish(const CalibrationRecord& rec, json
             result["persisted"] = !failed;
             result["persist_error"] = failed ? json::value(*failed) : json::value(nullptr);
             if (!op_ || op_->id != id) return;
+            if (op_->align && !op_->align->finishing) {
+                // A focus calibration inside focus.align: on disk, the alignment goes on.
+                op_->saving = false;
+                align_next();
+                return;
+            }
             finish_operation(std::move(result));
         });
 }
@@ -365,6 +394,7 @@ void Instrument::calibration_target(double s0_um, double sigma_um, const json::o
             rec.stage_position_um = moved->at("position_um").is_null()
                                         ? rec.target_position_um
                                         : moved->at("position_um").to_number<double>();
+            set_lateral(rec, op_->lateral);
             history_.push_back(rec);
             // The monitor follows the new calibration; its first cycle is this fit.
             model::MonitorOptions o = cfg_.monitor.options;

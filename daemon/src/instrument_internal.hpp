@@ -14,6 +14,28 @@
 
 namespace lidar::daemon {
 
+// focus.align's own state (instrument_align.cpp).
+struct AlignState {
+    bool has_actuator = false;
+    model::LateralActuator actuator = model::LateralActuator::fiber_stage;
+    drivers::Axis ax = drivers::Axis::x;
+    drivers::Axis ay = drivers::Axis::y;
+    std::uint32_t max_rounds = 3;
+    double limit_um = 20.0;
+    std::uint32_t round = 0;  // lateral scans done
+    double s0_um = 0.0;       // the focus the next scan is planned around
+    double s0_sigma_um = 0.0;
+    model::LateralPlan plan;
+    std::vector<model::LateralPosition> positions;  // of the profiles taken so far
+    std::size_t index = 0;                          // next plan position
+    bool at_limit = false;   // the last centring move was clipped to the soft limits
+    bool finishing = false;  // the align record is being saved
+    bool parked = false;     // the final moves (best centre, focus target) were made
+    std::optional<model::LateralPosition> best_centre;  // the last accepted fit's
+    AlignmentRecord record;
+    std::optional<double> first_residual_um;
+};
+
 struct Instrument::Operation {
     std::uint64_t id = 0;
     OperationKind kind = OperationKind::acquire;
@@ -31,6 +53,13 @@ struct Instrument::Operation {
     model::TargetMode target = model::TargetMode::infinity;
     std::optional<double> target_q_um;
     bool started_train = false;
+    // The z scan's lateral estimate (calibrate, monitor).
+    std::optional<model::LateralMagnitude> lateral;
+    std::unique_ptr<AlignState> align;  // focus.align
+    // progress() reports base + span * fraction: a focus scan inside focus.align fills its
+    // round's share.
+    double progress_base = 0.0;
+    double progress_span = 1.0;
     // Its measurements are complete and its record is being written: what would end it
     // now (an inhibit, a disarm, a cancel, a fault) has nothing left to stop, and ending it
     // would report as failed a record that is on disk. It ends when the write does.
@@ -53,10 +82,31 @@ inline RpcError device_rpc(const drivers::Error& e) {
     return proto::device_error(e.code, e.describe());
 }
 
+// A digitizer that lost its link or spoke nonsense: a fault that stops the laser, not an
+// acquisition that merely failed.
+inline bool is_digitizer_link_fault(const drivers::Error& e) {
+    return e.code == drivers::errc::disconnected || e.code == drivers::errc::protocol;
+}
+
+// An acquired profile as the model's fits take it, recorded at stage z `position_um`.
+inline model::Profile to_model_profile(const drivers::AcquiredProfile& a, double position_um) {
+    model::Profile prof;
+    const bool pc = !a.photon_counts.empty();
+    prof.kind = pc ? model::DetectorKind::photon_counting : model::DetectorKind::analog;
+    prof.shots = a.shots;
+    prof.bin_width_m = a.bin_width_m;
+    prof.first_bin_range_m = a.first_bin_range_m;
+    prof.stage_position_um = position_um;
+    prof.values = pc ? a.photon_counts : a.analog_mv;
+    return prof;
+}
+
 inline std::optional<Axis> parse_axis(const std::string& name) {
     if (name == "z") return Axis::z;
     if (name == "x") return Axis::x;
     if (name == "y") return Axis::y;
+    if (name == "tip") return Axis::tip;
+    if (name == "tilt") return Axis::tilt;
     return std::nullopt;
 }
 

@@ -74,10 +74,11 @@ void Instrument::monitor_fit() {
     model::FocusOptions options;
     options.search_min_um = last_good(history_)->s0_um - options.search_margin_um;
     options.search_max_um = last_good(history_)->s0_um + options.search_margin_um;
-    fit_on_worker(options, [this](std::optional<model::FocusFit> fit, const std::string& error) {
+    fit_on_worker(options, [this](FocusOutcome outcome) {
+        const std::optional<model::FocusFit>& fit = outcome.fit;
         ++monitor_cycles_;
         if (!fit) {
-            monitor_last_ = "cycle fit refused the data: " + error;
+            monitor_last_ = "cycle fit refused the data: " + outcome.error;
             finish_operation(rpc(proto::kInvalidParams, monitor_last_));
             return;
         }
@@ -89,6 +90,7 @@ void Instrument::monitor_fit() {
                         monitor_cycles_, fit->s0_um, fit->sigma_um, model::to_string(fit->verdict),
                         fit->s0_um - last_good(history_)->s0_um);
         spdlog::info("monitor {}", monitor_last_);
+        bool realign = false;
         for (const auto& e : events) {
             using K = model::MonitorEvent::Kind;
             const bool raised = e.kind == K::focus_drift_raised || e.kind == K::lateral_raised;
@@ -99,6 +101,26 @@ void Instrument::monitor_fit() {
             p["drift_um"] = e.drift_um;
             p["statistic"] = e.statistic;
             p["threshold"] = e.threshold;
+            if (e.kind == K::lateral_raised) {
+                // How far off, from this cycle's z scan (its direction is not observable).
+                const auto& l = outcome.lateral;
+                json::object est;
+                est["offset_um"] = l ? json::value(l->offset_um) : json::value();
+                est["sigma_um"] = l && std::isfinite(l->sigma_um) ? json::value(l->sigma_um)
+                                                                  : json::value();
+                est["upper_um"] = l && std::isfinite(l->upper_um) ? json::value(l->upper_um)
+                                                                  : json::value();
+                est["note"] = l ? l->note : std::string("not estimated");
+                p["lateral"] = std::move(est);
+                if (l) {
+                    p["message"] = e.message + fmt::format(
+                                                   " (estimated offset {:.0f} +- {:.0f} um, "
+                                                   "decentre-equivalent)",
+                                                   l->offset_um, l->sigma_um);
+                }
+                realign = cfg_.monitor.realign;
+                p["realign"] = realign;
+            }
             if (raised)
                 spdlog::warn("monitor alarm {}: {}", model::to_string(e.kind), e.message);
             else
@@ -112,6 +134,20 @@ void Instrument::monitor_fit() {
         r["sigma_um"] = fit->sigma_um;
         r["verdict"] = model::to_string(fit->verdict);
         finish_operation(std::move(r));
+        if (realign) {
+            // [monitor] realign: the alarm starts focus.align, which refuses by itself while
+            // an operation runs, a fault is latched or the laser is inhibited or disarmed.
+            auto started = align(AlignRequest{}, kNoSession);
+            if (started) {
+                spdlog::warn("monitor: lateral alarm: focus.align started (operation {})",
+                             started->at("operation").to_number<std::uint64_t>());
+                monitor_last_ += "; focus.align started";
+            } else {
+                spdlog::warn("monitor: lateral alarm: focus.align refused: {}",
+                             started.error().message);
+                monitor_last_ += "; focus.align refused: " + started.error().message;
+            }
+        }
     });
 }
 

@@ -99,7 +99,8 @@ proto::Result<json::object> Instrument::stage_halt(const std::optional<std::stri
     } else {
         dev_->stage->halt_all();
     }
-    if (op_ && (op_->kind == OperationKind::calibrate || op_->kind == OperationKind::set_target)) {
+    if (op_ && (op_->kind == OperationKind::calibrate || op_->kind == OperationKind::set_target ||
+                op_->kind == OperationKind::align)) {
         op_->cancelled = true;
         dev_->digitizer->cancel();
     }

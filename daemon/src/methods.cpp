@@ -162,6 +162,21 @@ void add_focus_and_model(MethodRegistry& r, Instrument& in) {
             req.target_q_um = a.number("target_q_um");
             return in.calibrate(req, c.session);
         }));
+    r.add({.name = "focus.align",
+           .completion = Completion::operation_done,
+           .summary = "centre the receiver laterally (lateral scans, centring moves, focus "
+                      "calibrations) until the offset is within the limit",
+           .params = {param::integer("max_rounds", 1, 20), param::number("limit_um")}},
+          proto::at_once([&in](const json::object& p,
+                               const CallContext& c) -> proto::Result<json::object> {
+              const Args a(p);
+              Instrument::AlignRequest req;
+              if (auto n = a.integer("max_rounds")) req.max_rounds = static_cast<std::uint32_t>(*n);
+              req.limit_um = a.number("limit_um");
+              if (req.limit_um && !(*req.limit_um > 0.0 && *req.limit_um <= 1e4))
+                  return proto::invalid_params("parameter 'limit_um' must be in (0, 1e4] um");
+              return in.align(req, c.session);
+          }));
     r.add({.name = "focus.cancel",
            .summary = "cancel the running operation",
            .params = {param::integer("operation", 1, std::numeric_limits<std::int64_t>::max())}},

@@ -238,11 +238,87 @@ json::object parse_document(const std::string& text) {
     return std::move(object);
 }
 
+json::array numbers(const std::vector<double>& v) {
+    json::array a;
+    a.reserve(v.size());
+    for (const double x : v) a.push_back(number(x));
+    return a;
+}
+
+std::vector<double> get_numbers(const json::object& o, std::string_view key,
+                                const std::string& where) {
+    const json::array& a = get_array(o, key, where);
+    std::vector<double> out;
+    out.reserve(a.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        const json::value& p = a[i];
+        if (p.is_null()) {
+            out.push_back(std::numeric_limits<double>::quiet_NaN());
+        } else if (p.is_number()) {
+            out.push_back(p.to_number<double>());
+        } else {
+            throw Corrupt(where_key(where, key) + "[" + std::to_string(i) + "]: not a number");
+        }
+    }
+    return out;
+}
+
+json::object encode(const AlignmentRecord& a) {
+    json::array rounds;
+    for (const AlignRound& r : a.rounds) {
+        rounds.push_back(json::object{
+            {"actuator_x_um", number(r.actuator_x)},   {"actuator_y_um", number(r.actuator_y)},
+            {"lateral_x_um", number(r.offset_x_um)}, {"lateral_y_um", number(r.offset_y_um)},
+            {"sigma_um", number(r.sigma_um)},       {"residual_um", number(r.residual_um)},
+            {"s0_um", number(r.s0_um)},             {"moved_x_um", number(r.moved_x)},
+            {"moved_y_um", number(r.moved_y)}});
+    }
+    return json::object{{"actuator", a.actuator},
+                        {"verdict", a.verdict},
+                        {"reason", a.reason},
+                        {"limit_um", number(a.limit_um)},
+                        {"residual_um", number(a.residual_um)},
+                        {"residual_sigma_um", number(a.residual_sigma_um)},
+                        {"rounds", std::move(rounds)},
+                        {"capture_ranges_m", numbers(a.capture_ranges_m)},
+                        {"capture_before", numbers(a.capture_before)},
+                        {"capture_after", numbers(a.capture_after)}};
+}
+
+AlignmentRecord decode_alignment(const json::value& v, const std::string& where) {
+    const json::object& o = as_object(v, where);
+    AlignmentRecord a;
+    a.actuator = get_string(o, "actuator", where);
+    a.verdict = get_string(o, "verdict", where);
+    a.reason = get_string(o, "reason", where);
+    a.limit_um = get_double(o, "limit_um", where);
+    a.residual_um = get_double(o, "residual_um", where);
+    a.residual_sigma_um = get_double(o, "residual_sigma_um", where);
+    const json::array& rounds = get_array(o, "rounds", where);
+    for (std::size_t i = 0; i < rounds.size(); ++i) {
+        const std::string w = where + ".rounds[" + std::to_string(i) + "]";
+        const json::object& ro = as_object(rounds[i], w);
+        AlignRound r;
+        r.actuator_x = get_double(ro, "actuator_x_um", w);
+        r.actuator_y = get_double(ro, "actuator_y_um", w);
+        r.offset_x_um = get_double(ro, "lateral_x_um", w);
+        r.offset_y_um = get_double(ro, "lateral_y_um", w);
+        r.sigma_um = get_double(ro, "sigma_um", w);
+        r.residual_um = get_double(ro, "residual_um", w);
+        r.s0_um = get_double(ro, "s0_um", w);
+        r.moved_x = get_double(ro, "moved_x_um", w);
+        r.moved_y = get_double(ro, "moved_y_um", w);
+        a.rounds.push_back(r);
+    }
+    a.capture_ranges_m = get_numbers(o, "capture_ranges_m", where);
+    a.capture_before = get_numbers(o, "capture_before", where);
+    a.capture_after = get_numbers(o, "capture_after", where);
+    return a;
+}
+
 json::object encode(const CalibrationRecord& r) {
-    json::array positions;
-    positions.reserve(r.positions_um.size());
-    for (const double p : r.positions_um) positions.push_back(number(p));
-    return json::object{
+    json::array positions = numbers(r.positions_um);
+    json::object o{
         {"time", r.time_iso},
         {"s0_um", number(r.s0_um)},
         {"sigma_um", number(r.sigma_um)},
@@ -256,7 +332,13 @@ json::object encode(const CalibrationRecord& r) {
         {"shots_per_position", r.shots_per_position},
         {"duration_s", number(r.duration_s)},
         {"position_um", number(r.stage_position_um)},
+        {"operation", r.operation},
+        {"lateral_offset_um", number(r.lateral_offset_um)},
+        {"lateral_sigma_um", number(r.lateral_sigma_um)},
+        {"lateral_upper_um", number(r.lateral_upper_um)},
     };
+    if (r.alignment) o["alignment"] = encode(*r.alignment);
+    return o;
 }
 
 CalibrationRecord decode_calibration(const json::value& v, const std::string& where) {
@@ -271,21 +353,19 @@ CalibrationRecord decode_calibration(const json::value& v, const std::string& wh
     r.target = get_string(o, "target", where);
     r.target_q_um = get_double(o, "target_q_um", where);
     r.target_position_um = get_double(o, "target_position_um", where);
-    const json::array& positions = get_array(o, "positions_um", where);
-    r.positions_um.reserve(positions.size());
-    for (std::size_t i = 0; i < positions.size(); ++i) {
-        const json::value& p = positions[i];
-        if (p.is_null()) {
-            r.positions_um.push_back(std::numeric_limits<double>::quiet_NaN());
-        } else if (p.is_number()) {
-            r.positions_um.push_back(p.to_number<double>());
-        } else {
-            throw Corrupt(where + ".positions_um[" + std::to_string(i) + "]: not a number");
-        }
-    }
+    r.positions_um = get_numbers(o, "positions_um", where);
     r.shots_per_position = get_uint64(o, "shots_per_position", where);
     r.duration_s = get_double(o, "duration_s", where);
     r.stage_position_um = get_double(o, "position_um", where);
+    // Fields added with focus.align: optional, so that older files still read.
+    if (o.contains("operation")) r.operation = get_string(o, "operation", where);
+    if (o.contains("lateral_offset_um")) {
+        r.lateral_offset_um = get_double(o, "lateral_offset_um", where);
+        r.lateral_sigma_um = get_double(o, "lateral_sigma_um", where);
+        r.lateral_upper_um = get_double(o, "lateral_upper_um", where);
+    }
+    if (const auto* a = o.if_contains("alignment"))
+        r.alignment = decode_alignment(*a, where + ".alignment");
     return r;
 }
 

@@ -23,12 +23,43 @@
 // carries the errno text.
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 namespace lidar::daemon {
+
+// One lateral scan of focus.align: the offset it measured (decentre-equivalent, relative to
+// the actuator's zero) and the centring move that followed (NaN: none).
+struct AlignRound {
+    double actuator_x = 0.0;  // the scan's centre, actuator units (um or urad)
+    double actuator_y = 0.0;
+    double offset_x_um = 0.0;  // e_0, from the lateral fit
+    double offset_y_um = 0.0;
+    double sigma_um = 0.0;      // of |e| at the scan's centre
+    double residual_um = 0.0;   // |e| at the scan's centre
+    double s0_um = 0.0;         // the lateral fit's s0
+    double moved_x = 0.0;       // where the actuator was sent (NaN: no move)
+    double moved_y = 0.0;
+};
+
+// What focus.align did and found.
+struct AlignmentRecord {
+    std::string actuator;  // "fiber-stage", "steering-mirror", "none"
+    std::string verdict;   // "aligned", "not_converged", "at_limit", "not_constrained", "no_actuator"
+    std::string reason;
+    double limit_um = 0.0;             // the limit that applied: max(limit_um, 2 sigma)
+    double residual_um = 0.0;          // the last measured offset (NaN: none measured)
+    double residual_sigma_um = 0.0;
+    std::vector<AlignRound> rounds;
+    // The model's capture efficiency at a few ranges for the first and the last measured
+    // offset, at the operating point.
+    std::vector<double> capture_ranges_m;
+    std::vector<double> capture_before;
+    std::vector<double> capture_after;
+};
 
 // One focus calibration as the daemon recorded it (units in the names; times ISO 8601 UTC).
 struct CalibrationRecord {
@@ -45,6 +76,12 @@ struct CalibrationRecord {
     std::uint64_t shots_per_position = 0;
     double duration_s = 0.0;
     double stage_position_um = 0.0;  // where the stage was left afterwards
+    std::string operation = "calibrate";  // "calibrate" or "align"
+    // The z scan's estimate of the lateral offset's size (decentre-equivalent, um; NaN: none).
+    double lateral_offset_um = std::numeric_limits<double>::quiet_NaN();
+    double lateral_sigma_um = std::numeric_limits<double>::quiet_NaN();
+    double lateral_upper_um = std::numeric_limits<double>::quiet_NaN();
+    std::optional<AlignmentRecord> alignment;  // focus.align only
 };
 
 struct StageReference {

@@ -114,6 +114,53 @@ void print_calibration(std::FILE* out, const json::value& c) {
     print_line(out, "scan:       " + std::to_string(n) + " positions x " +
                         num(member(c, "shots_per_position"), 0) + " shots, " +
                         num(member(c, "duration_s"), 1) + " s, at " + text(member(c, "time")));
+    const json::value& lateral = member(c, "lateral");
+    if (lateral.is_object()) {
+        print_line(out, "lateral:    |offset| " + num(member(lateral, "offset_um"), 1) + " +- " +
+                            num(member(lateral, "sigma_um"), 1) + " um (95 % below " +
+                            num(member(lateral, "upper_um"), 1) + " um; " +
+                            text(member(lateral, "note")) + ")");
+    }
+}
+
+// The alignment part of a focus.align result (API.md).
+void print_alignment(std::FILE* out, const json::value& r) {
+    const json::value& a = member(r, "alignment");
+    print_line(out, "alignment:  " + text(member(a, "verdict")) + " (" + text(member(a, "reason")) +
+                        "), actuator " + text(member(a, "actuator")));
+    print_line(out, "residual:   " + num(member(a, "residual_um"), 1) + " +- " +
+                        num(member(a, "residual_sigma_um"), 1) + " um (limit " +
+                        num(member(a, "limit_um"), 1) + " um)");
+    const json::value& rounds = member(a, "rounds");
+    if (rounds.is_array()) {
+        std::size_t i = 0;
+        for (const json::value& x : rounds.get_array()) {
+            std::string line = "scan " + std::to_string(++i) + ":     offset (" +
+                               num(member(x, "lateral_x_um"), 1) + ", " +
+                               num(member(x, "lateral_y_um"), 1) + ") um, |e| " +
+                               num(member(x, "residual_um"), 1) + " +- " +
+                               num(member(x, "sigma_um"), 1) + " um at (" +
+                               num(member(x, "actuator_x_um"), 1) + ", " +
+                               num(member(x, "actuator_y_um"), 1) + ")";
+            if (!member(x, "moved_x_um").is_null()) {
+                line += " -> moved to (" + num(member(x, "moved_x_um"), 1) + ", " +
+                        num(member(x, "moved_y_um"), 1) + ")";
+            }
+            print_line(out, line);
+        }
+    }
+    const json::value& ranges = member(a, "capture_ranges_m");
+    const json::value& before = member(a, "capture_before");
+    const json::value& after = member(a, "capture_after");
+    if (ranges.is_array() && before.is_array() && after.is_array() &&
+        before.get_array().size() == ranges.get_array().size() &&
+        after.get_array().size() == ranges.get_array().size()) {
+        for (std::size_t i = 0; i < ranges.get_array().size(); ++i) {
+            print_line(out, "capture at " + num(ranges.get_array()[i], 0) + " m: " +
+                                num(before.get_array()[i], 3) + " -> " +
+                                num(after.get_array()[i], 3));
+        }
+    }
 }
 
 void print_status(std::FILE* out, const json::value& s) {
@@ -551,6 +598,25 @@ int cmd_focus_calibrate(Context& c) {
     return kExitOk;
 }
 
+int cmd_focus_align(Context& c) {
+    json::object p;
+    c.put(p, "--max-rounds");
+    c.put(p, "--limit-um");
+    const json::value done = run_operation(c, std::move(p), "aligning", "lidarctl focus cancel");
+    if (done.is_null()) return kExitOk;
+    const json::value r = done_result(c.command.method, done);
+    if (c.json_output) {
+        c.print_json(r);
+    } else {
+        print_calibration(c.out, r);
+        print_alignment(c.out, r);
+    }
+    const std::string verdict = text(member(member(r, "alignment"), "verdict"));
+    if (verdict != "aligned" && verdict != "no_actuator")
+        throw Failure("alignment not reached: verdict " + verdict);
+    return kExitOk;
+}
+
 int cmd_focus_cancel(Context& c) {
     const json::value r = call(c, c.params());
     if (c.json_output) {
@@ -595,15 +661,29 @@ int cmd_focus_history(Context& c) {
         return kExitOk;
     }
     print_line(c.out,
-               "time                        s0_um      sigma_um  verdict          target         "
-               "position_um");
+               "time                       operation      s0_um   sigma_um  verdict          "
+               "target         position_um  lateral_um");
     for (const json::value& cal : list.get_array()) {
-        std::array<char, 256> buf{};
-        std::snprintf(buf.data(), buf.size(), "%-26s %10s %10s  %-16s %-14s %11s",
-                      text(member(cal, "time")).c_str(), num(member(cal, "s0_um"), 3).c_str(),
-                      num(member(cal, "sigma_um"), 3).c_str(), text(member(cal, "verdict")).c_str(),
-                      text(member(cal, "target")).c_str(),
-                      num(member(cal, "target_position_um"), 3).c_str());
+        // The lateral column: an alignment's residual and verdict, or a z scan's |offset|.
+        std::string lateral = "-";
+        const json::value& a = member(cal, "alignment");
+        const json::value& l = member(cal, "lateral");
+        if (a.is_object()) {
+            lateral = num(member(a, "residual_um"), 1) + "+-" + num(member(a, "residual_sigma_um"), 1) +
+                      " " + text(member(a, "verdict")) + " (" +
+                      std::to_string(member(a, "rounds").is_array() ? member(a, "rounds").get_array().size() : 0) +
+                      " scans)";
+        } else if (l.is_object()) {
+            lateral = "|e| " + num(member(l, "offset_um"), 1) + "+-" + num(member(l, "sigma_um"), 1);
+        }
+        std::array<char, 320> buf{};
+        std::snprintf(buf.data(), buf.size(), "%-26s %-10s %10s %10s  %-16s %-14s %11s  %s",
+                      text(member(cal, "time")).c_str(),
+                      member(cal, "operation").is_string() ? text(member(cal, "operation")).c_str()
+                                                          : "calibrate",
+                      num(member(cal, "s0_um"), 3).c_str(), num(member(cal, "sigma_um"), 3).c_str(),
+                      text(member(cal, "verdict")).c_str(), text(member(cal, "target")).c_str(),
+                      num(member(cal, "target_position_um"), 3).c_str(), lateral.c_str());
         print_line(c.out, buf.data());
     }
     return kExitOk;
@@ -796,6 +876,13 @@ constexpr auto kCommands = std::to_array<Command>({
                    {"--target-q-um", "target_q_um", V::number}}},
      .summary = "calibrate the focus",
      .run = cmd_focus_calibrate},
+    {.name = "focus align",
+     .usage = "[--max-rounds N] [--limit-um U]",
+     .method = "focus.align",
+     .completion = Completion::operation_done,
+     .bindings = {{{"--max-rounds", "max_rounds", V::count}, {"--limit-um", "limit_um", V::number}}},
+     .summary = "centre the receiver laterally, then calibrate the focus",
+     .run = cmd_focus_align},
     {.name = "focus cancel",
      .method = "focus.cancel",
      .summary = "cancel the running operation",

@@ -21,7 +21,7 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
     {"--no-wait", "", "do not wait for a long operation to end; print its id"},
     {"--timeout-s", "S", "seconds to wait for the connection and each reply (default 10)"},
     {"--help", "", "print this help"},
-    {"--axis", "AXIS", "stage axis: z (default), x or y"},
+    {"--axis", "AXIS", "stage axis: z (default), x, y, tip or tilt"},
     {"--rate-hz", "HZ", "laser repetition rate for laser start, Hz (default: the configured rate)"},
     {"--shots", "N", "laser shots per profile"},
     {"--no-record", "", "do not save the acquired profile to a file"},
@@ -29,6 +29,8 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
     {"--target", "MODE", "focus target: infinity, max-capture, dynamic-range or given-q"},
     {"--target-q-um", "Q", "fiber offset q for the given-q target, um"},
     {"--limit", "N", "most calibrations to list"},
+    {"--max-rounds", "N", "most lateral scans of focus align (default: the configured)"},
+    {"--limit-um", "U", "lateral offset limit of focus align, um (default: the configured)"},
     {"--z-m", "Z1,Z2,...", "ranges, m"},
     {"--q-um", "Q", "fiber offset q from the infinity focus, um"},
 });
