@@ -139,6 +139,26 @@ class Engine {
         return nuisances_.solve(h_) + prior_term(p.s0_um);
     }
 
+    // The objective at `to` with H moved from the current point `from` to first order along
+    // the derivatives of `dh_ds`, `dh_dc` (a step within the quadratic region: the change of
+    // H is then second order in a fraction of sigma).
+    double objective_linearised(const Point& from, const Point& to, std::span<const double> dh_ds,
+                                std::span<const double> dh_dc) {
+        ++objective_evaluations;
+        const std::size_t J = data_.J;
+        for (std::size_t k = 0; k < data_.K; ++k) {
+            const double r0 = radius_m(k, from);
+            const double r1 = radius_m(k, to);
+            const double ds = to.s0_um - from.s0_um;
+            const double dc = r1 * r1 - r0 * r0;
+            for (std::size_t j = 0; j < J; ++j) {
+                const std::size_t idx = k * J + j;
+                h_[idx] = std::clamp(h_[idx] + dh_ds[idx] * ds + dh_dc[idx] * dc, 0.0, 1.0);
+            }
+        }
+        return nuisances_.solve(h_) + prior_term(to.s0_um);
+    }
+
     // The same objective with every profile's H from `tables` (the coarse search).
     template <class Tables>
     double objective_tabulated(const Point& p, const Tables& tables) {
@@ -269,6 +289,8 @@ struct Scoring {
     std::size_t M = 0;
     std::array<double, 3> score{};
     std::array<double, 9> info{};
+    std::vector<double> dh_ds;  // K x J: dH/ds0 (per um)
+    std::vector<double> dh_dc;  // K x J: dH/dc (c = r^2, per m^2)
     bool ok = false;
 };
 
@@ -277,7 +299,7 @@ struct Scoring {
 // correction changes far less than H over the step): 5 um of s0, and r -> r + 5 um (in
 // c = r^2). Their error moves the step, not the fixed point (the score's residuals are the
 // gate-rule model's).
-Scoring score_at(Engine& e, const Point& p, double tol) {
+Scoring score_at(Engine& e, const Point& p, double tol, const Scoring* reuse = nullptr) {
     const std::size_t K = e.K();
     const std::size_t J = e.J();
     const std::size_t M = e.plane() ? 3 : 2;
@@ -293,21 +315,25 @@ Scoring score_at(Engine& e, const Point& p, double tol) {
     constexpr double kDr_m = 5e-6;
     Scoring s;
     s.M = M;
+    s.dh_ds.resize(K * J);
+    s.dh_dc.resize(K * J);
     for (std::size_t k = 0; k < K; ++k) {
         const double q = e.q_m(k, p.s0_um);
         const auto off = e.offset(k, p);
         const double r = std::hypot(off[0], off[1]);
         const double dq = e.q_m(k, p.s0_um + kDs_um) - q;
-        if (!e.shape(q + dq, r, ShapeModel::Rule::centroid, tol, hq) ||
-            !e.shape(q, r + kDr_m, ShapeModel::Rule::centroid, tol, hr)) {
+        if (reuse == nullptr && (!e.shape(q + dq, r, ShapeModel::Rule::centroid, tol, hq) ||
+                                 !e.shape(q, r + kDr_m, ShapeModel::Rule::centroid, tol, hr))) {
             return s;
         }
         const double dc = 2.0 * r * kDr_m + kDr_m * kDr_m;
         for (std::size_t j = 0; j < J; ++j) {
             const std::size_t idx = k * J + j;
             const double ag = a[k] * g[j];
-            const double dh_ds = (hq[j] - hc[idx]) / kDs_um;
-            const double dh_dc = (hr[j] - hc[idx]) / dc;
+            const double dh_ds = reuse ? reuse->dh_ds[idx] : (hq[j] - hc[idx]) / kDs_um;
+            const double dh_dc = reuse ? reuse->dh_dc[idx] : (hr[j] - hc[idx]) / dc;
+            s.dh_ds[idx] = dh_ds;
+            s.dh_dc[idx] = dh_dc;
             globals[0][idx] = ag * dh_ds;
             if (e.plane()) {
                 globals[1][idx] = ag * dh_dc * 2.0 * off[0];
@@ -361,13 +387,20 @@ struct Solution {
 };
 
 // Fisher scoring on the profiled likelihood from `start`, with step halving.
-Solution refine(Engine& e, Point start, double tol) {
+// `iterations` scoring steps at most, the objective by `rule`.
+Solution refine(Engine& e, Point start, double tol,
+                ShapeModel::Rule rule = ShapeModel::Rule::gate, int iterations = 12) {
     Solution out;
     out.p = start;
-    out.objective = e.objective(start, ShapeModel::Rule::gate, tol);
+    out.objective = e.objective(start, rule, tol);
     if (!std::isfinite(out.objective)) return out;
-    for (int it = 0; it < 12; ++it) {
-        Scoring s = score_at(e, out.p, tol);
+    std::optional<Scoring> last;  // the derivatives of H at the previous point
+    bool short_step = false;       // the last step was short enough to keep them
+    for (int it = 0; it < iterations; ++it) {
+        // After a short step H's derivatives change by a fraction of themselves: the step
+        // that follows (the chord method) costs no derivative shapes, and the final one,
+        // within a sigma, rests on the score, which is exact.
+        Scoring s = score_at(e, out.p, tol, short_step && last ? &*last : nullptr);
         if (!s.ok) return out;
         std::array<double, 3> step = s.score;
         std::array<double, 9> cov{};
@@ -377,6 +410,7 @@ Solution refine(Engine& e, Point start, double tol) {
         }
         out.covariance = cov;
         out.identified = true;
+        last = s;
         // Converged: the step is a small fraction of every sigma.
         bool small = true;
         for (std::size_t m = 0; m < s.M; ++m) {
@@ -386,25 +420,30 @@ Solution refine(Engine& e, Point start, double tol) {
             out.converged = true;
             return out;
         }
-        // Within half a sigma the profiled objective is quadratic to far better than its
-        // noise: take the Newton point with this information, and stop there.
+        // Within one sigma the profiled objective is quadratic to far better than its noise
+        // (and the step from a consistent start is efficient): take the Newton point with
+        // this information, H moved to first order, and stop there.
         bool near = true;
         for (std::size_t m = 0; m < s.M; ++m) {
-            if (std::abs(step[m]) > 0.5 * std::sqrt(cov[m * 3 + m])) near = false;
+            if (std::abs(step[m]) > std::sqrt(cov[m * 3 + m])) near = false;
         }
         if (near) {
             Point next{out.p.s0_um + step[0], out.p.ex_m + step[1], out.p.ey_m + step[2]};
             if (!e.plane()) next = Point{next.s0_um, std::max(next.ex_m, 0.0), 0.0};
-            const double v = e.objective(next, ShapeModel::Rule::gate, tol);
-            if (v <= out.objective + 1e-9 * std::abs(out.objective)) {
-                out.p = next;
-                out.objective = v;
-            } else {
-                e.objective(out.p, ShapeModel::Rule::gate, tol);  // back to the state of p
-            }
+            out.objective = e.objective_linearised(out.p, next, s.dh_ds, s.dh_dc);
+            out.p = next;
             out.converged = true;
+            if (short_step) {
+                // The step rested on the previous point's derivatives; the covariance must
+                // not (near the edge of the core H's slope changes within microns).
+                const Scoring exact = score_at(e, out.p, tol);
+                std::array<double, 3> unused = exact.score;
+                std::array<double, 9> c{};
+                if (exact.ok && solve_spd(exact.M, exact.info, unused, c)) out.covariance = c;
+            }
             return out;
         }
+        short_step = std::abs(step[0]) < 30.0 && std::hypot(step[1], step[2]) < 20e-6;
         // At most 300 um of s0 and 200 um of offset in one step.
         step[0] = std::clamp(step[0], -300.0, 300.0);
         if (e.plane()) {
@@ -422,7 +461,7 @@ Solution refine(Engine& e, Point start, double tol) {
             next.ex_m += scale * step[1];
             if (e.plane()) next.ey_m += scale * step[2];
             if (!e.plane()) next.ex_m = std::max(next.ex_m, 0.0);
-            const double v = e.objective(next, ShapeModel::Rule::gate, tol);
+            const double v = e.objective(next, rule, tol);
             if (v <= out.objective + 1e-9 * std::abs(out.objective)) {
                 out.p = next;
                 out.objective = v;
@@ -432,7 +471,7 @@ Solution refine(Engine& e, Point start, double tol) {
         }
         if (!moved) {
             // No descent along the scoring direction: at the minimum to the model's accuracy.
-            e.objective(out.p, ShapeModel::Rule::gate, tol);  // the state of the point
+            e.objective(out.p, rule, tol);  // the state of the point
             out.converged = true;
             return out;
         }
@@ -454,12 +493,12 @@ Point coarse_start(Engine& coarse, const FocusInstrument& inst, LateralActuator 
         reach = std::max(reach, std::hypot(decentre_equivalent_m(actuator, positions[k].x, w),
                                            decentre_equivalent_m(actuator, positions[k].y, w)));
     }
-    const RadialTables tables(coarse, options.s0_guess_um, rmax + reach, 40e-6,
+    const RadialTables tables(coarse, options.s0_guess_um, rmax + reach, 60e-6,
                               std::max(tol, 1e-3));
     Point best{options.s0_guess_um, 0.0, 0.0};
     double best_v = coarse.objective_tabulated(best, tables);
-    constexpr int kRings = 10;
-    constexpr int kDirections = 16;
+    constexpr int kRings = 8;
+    constexpr int kDirections = 12;
     for (int i = 1; i <= kRings; ++i) {
         const double r = rmax * std::pow(static_cast<double>(i) / kRings, 1.5);
         for (int d = 0; d < kDirections; ++d) {
@@ -529,7 +568,7 @@ LateralFit fit_lateral(const FocusInstrument& inst, LateralActuator actuator,
                   options.s0_prior_sigma_um);
     const Point best = coarse_start(coarse, inst, actuator, positions, options, tol);
 
-    // 2. Fisher scoring on every fit bin at the fit's tolerance.
+    // 2. Fisher scoring on every fit bin by the gate rule.
     Engine fine(inst, actuator, true, profiles, positions, prep, 1, options.s0_guess_um,
                 options.s0_prior_sigma_um);
     const Solution sol = refine(fine, best, tol);

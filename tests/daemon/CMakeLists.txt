@@ -15,7 +15,8 @@ lidar_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 LABELS daemon unit)
 
 # daemon_e2e_tests: the real lidar-focusd binary on simulated hardware, through its socket.
 add_executable(daemon_e2e_tests
-  e2e_test.cpp safety_e2e_test.cpp durability_e2e_test.cpp api_limits_e2e_test.cpp)
+  e2e_test.cpp safety_e2e_test.cpp durability_e2e_test.cpp api_limits_e2e_test.cpp
+  align_e2e_test.cpp)
 target_link_libraries(daemon_e2e_tests PRIVATE lidar::proto GTest::gtest_main)
 target_compile_definitions(daemon_e2e_tests PRIVATE
   LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}" LIDAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -42,4 +43,10 @@ lidar_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 30
        Durability.ARealFullFileSystemLosesNothing
        ApiLimits.UnfinishedLinesAndSilentReadOnlySessionsTimeOut
        ApiLimits.WrongTokensAreSlowedAndLockTheAddressOut
-       ApiLimits.TcpClientsNeverTakeTheOperatorsPlace)
+       ApiLimits.TcpClientsNeverTakeTheOperatorsPlace
+       Align.CentresADecentredAndTiltedReceiverAndRecordsItDurably
+       Align.WithOnlyAZAxisReportsTheZScanEstimateAndNoActuator
+       Align.ACentringMoveBeyondTheSoftLimitsIsClippedToThemAndReported
+       Align.ALateralAxisThatFaultsMidAlignLatchesAFaultThatStopsLaserAndStage
+       Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable
+       Align.WithRealignALateralAlarmOfTheMonitorStartsTheAlignmentByItself)

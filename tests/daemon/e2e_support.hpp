@@ -71,6 +71,9 @@ class Daemon {
                                          "--set",
                                          "sim.time_scale=" + std::to_string(kTimeScale)};
         argv.insert(argv.end(), extra.begin(), extra.end());
+        // A test that gives its own configuration file runs it instead of the default.
+        if (std::find(extra.begin(), extra.end(), "--config") != extra.end())
+            argv.erase(argv.begin() + 1);
         const std::string log = (dir_ / "daemon.log").string();
         pid_ = fork();
         if (pid_ == 0) {

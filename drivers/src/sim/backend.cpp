@@ -71,7 +71,7 @@ void SimBackend::register_methods(proto::MethodRegistry& registry, HostFaults ho
                                   {"status", "set_inhibit", "stage_fault", "digitizer_fault",
                                    "set_disk_delay", "set_disk_full", "stall_loop"},
                                   param::required),
-                    param::boolean("value"), param::string("fault"),
+                    param::boolean("value"), param::string("fault"), param::string("axis"),
                     param::number_in("slip_um", -1e4, 1e4), param::number_in("delay_s", 0.0, 60.0),
                     param::number_in("duration_ms", 0.0, 60000.0)}},
         proto::at_once([this](const json::object& params, const proto::CallContext& /*ctx*/) {
@@ -144,7 +144,17 @@ proto::Result<json::object> SimBackend::stage_fault(const json::object& params) 
             "parameter 'fault' (stall, alarm, power-loss, lost-steps, broken, repair) is "
             "required");
     const std::string f(v->as_string());
-    auto& mech = mechanisms_.front().second;
+    // The first axis (z) unless `axis` names another.
+    std::shared_ptr<SimStageMechanism> mech = mechanisms_.front().second;
+    if (const auto* a = params.if_contains("axis"); a && a->is_string()) {
+        mech = nullptr;
+        for (const auto& [axis, m] : mechanisms_) {
+            if (to_string(axis) == a->as_string()) mech = m;
+        }
+        if (!mech)
+            return invalid("parameter 'axis': no simulated axis '" + std::string(a->as_string()) +
+                           "'");
+    }
     if (f == "stall") {
         mech->inject(MechanismFault::stall);
     } else if (f == "alarm") {
