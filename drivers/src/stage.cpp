@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <condition_variable>
@@ -882,13 +883,13 @@ FocusStage::FocusStage(std::vector<AxisSetup> axes, Post post) {
     if (axes.empty() || axes.size() > 3)
         throw std::invalid_argument("stage: needs 1 to 3 axes, got " + std::to_string(axes.size()));
     if (!post) throw std::invalid_argument("stage: a Post function is required");
-    bool seen[3] = {false, false, false};
+    std::array<bool, 5> seen{};  // by Axis: z, x, y, tip, tilt
     for (const auto& a : axes) {
         a.motion.validate();
         if (!a.controller)
             throw std::invalid_argument(
                 fmt::format("stage axis {}: no controller", to_string(a.motion.axis)));
-        auto& s = seen[static_cast<int>(a.motion.axis)];
+        auto& s = seen.at(static_cast<std::size_t>(a.motion.axis));
         if (s)
             throw std::invalid_argument(
                 fmt::format("stage: axis {} given twice", to_string(a.motion.axis)));

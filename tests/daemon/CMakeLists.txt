@@ -46,6 +46,7 @@ lidar_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 30
        ApiLimits.TcpClientsNeverTakeTheOperatorsPlace
        Align.CentresADecentredAndTiltedReceiverAndRecordsItDurably
        Align.WithOnlyAZAxisReportsTheZScanEstimateAndNoActuator
+       Align.ASteeringMirrorCentresTheImageByTurningTheBeam
        Align.ACentringMoveBeyondTheSoftLimitsIsClippedToThemAndReported
        Align.ALateralAxisThatFaultsMidAlignLatchesAFaultThatStopsLaserAndStage
        Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable

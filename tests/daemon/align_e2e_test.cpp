@@ -148,6 +148,38 @@ TEST(Align, WithOnlyAZAxisReportsTheZScanEstimateAndNoActuator) {
     EXPECT_EQ(d.terminate(), 0);
 }
 
+TEST(Align, ASteeringMirrorCentresTheImageByTurningTheBeam) {
+    // The default configuration with its x and y axes made a mirror's tip and tilt (urad):
+    // the fiber is decentred by (200, -120) um, which the beam turned by 2 theta undoes at
+    // theta = -e / (2 w), about (-100, 60) urad.
+    std::ifstream in(std::string(LIDAR_SOURCE_DIR) + "/config/default.toml");
+    std::string text((std::istreambuf_iterator<char>(in)), {});
+    for (const auto& [from, to] : {std::pair{"axis = \"x\"", "axis = \"tip\""},
+                                   std::pair{"axis = \"y\"", "axis = \"tilt\""}}) {
+        const auto at = text.find(from, text.find("\n["));
+        ASSERT_NE(at, std::string::npos) << from;
+        text.replace(at, std::string(from).size(), to);
+    }
+    const auto dir = temp_dir("align-mirror");
+    fs::create_directories(dir);
+    const auto file = dir / "mirror.toml";
+    std::ofstream(file) << text;
+    Daemon d(dir, quick_alignment({"--config", file.string(), "--set", "sim.truth.fiber_dx_um=200",
+                                   "--set", "sim.truth.fiber_dy_um=-120"}));
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    prepare_axes(c, {"z", "tip", "tilt"});
+    const auto p = run_align(c, d);
+    ASSERT_TRUE(p.at("ok").as_bool()) << json::serialize(p);
+    const auto& a = p.at("result").as_object().at("alignment").as_object();
+    EXPECT_EQ(a.at("actuator").as_string(), "steering-mirror");
+    EXPECT_EQ(a.at("verdict").as_string(), "aligned") << json::serialize(a);
+    EXPECT_LE(num(a.at("residual_um")), 20.0);
+    EXPECT_NEAR(num(axis_status(c, "tip").at("position_um")), -100.0, 10.0);
+    EXPECT_NEAR(num(axis_status(c, "tilt").at("position_um")), 60.0, 10.0);
+    EXPECT_EQ(d.terminate(), 0);
+}
+
 TEST(Align, ACentringMoveBeyondTheSoftLimitsIsClippedToThemAndReported) {
     // x may not go below -200 um; the fiber is 400 um off in +x, so the centre (-400 um)
     // lies beyond the limit.

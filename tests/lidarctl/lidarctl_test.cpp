@@ -182,6 +182,75 @@ TEST(LidarctlFocus, CalibrateShowsProgressThenTheResult) {
     EXPECT_SCRIPT_FOLLOWED(server);
 }
 
+// A focus.align result as proto/API.md shows it, with the given verdict.
+json::value canned_alignment(const std::string& verdict) {
+    json::value r = canned_calibration();
+    r.as_object()["operation"] = "align";
+    r.as_object()["lateral"] = parse(R"({"offset_um":21.4,"sigma_um":15.3,"upper_um":35.2,
+        "note":"from z scans: the size of the offset only"})");
+    json::value a = parse(R"({"actuator":"fiber-stage","reason":"|e| = 0.7 um <= 20.0 um",
+        "limit_um":20.0,"residual_um":0.7,"residual_sigma_um":0.6,
+        "rounds":[{"actuator_x_um":0.0,"actuator_y_um":0.0,"lateral_x_um":248.6,
+                   "lateral_y_um":-151.5,"sigma_um":0.8,"residual_um":291.1,"s0_um":1201.9,
+                   "moved_x_um":-248.6,"moved_y_um":151.5},
+                  {"actuator_x_um":-248.6,"actuator_y_um":151.5,"lateral_x_um":249.3,
+                   "lateral_y_um":-151.8,"sigma_um":0.6,"residual_um":0.7,"s0_um":1202.8,
+                   "moved_x_um":null,"moved_y_um":null}],
+        "capture_ranges_m":[200.0,1000.0],"capture_before":[0.578,0.93],
+        "capture_after":[0.793,1.0]})");
+    a.as_object()["verdict"] = verdict;
+    r.as_object()["alignment"] = a;
+    return r;
+}
+
+TEST(LidarctlFocus, AlignSendsItsOptionsAndShowsTheRoundsAndTheCapture) {
+    for (const std::string verdict : {"aligned", "not_converged"}) {
+        const std::string done = notification(
+            "operation.done", json::object{{"operation", 5},
+                                           {"kind", "align"},
+                                           {"ok", true},
+                                           {"result", canned_alignment(verdict)}});
+        FakeServer server({
+            {"events.subscribe", {}, parse(R"({"subscribed":[]})"), {}, {}, {}},
+            {"focus.align", parse(R"({"max_rounds":2,"limit_um":15.0})"),
+             parse(R"({"operation":5})"), {}, {done}, {}},
+        });
+        const CtlRun r = run_lidarctl({"--socket", server.path(), "focus", "align",
+                                       "--max-rounds", "2", "--limit-um", "15"});
+        SCOPED_TRACE(verdict);
+        EXPECT_EQ(r.status, verdict == "aligned" ? 0 : 1) << r.err;
+        EXPECT_THAT(r.out, HasSubstr("alignment:  " + verdict));
+        EXPECT_THAT(r.out, HasSubstr("actuator fiber-stage"));
+        EXPECT_THAT(r.out, HasSubstr("residual:   0.7 +- 0.6 um (limit 20.0 um)"));
+        EXPECT_THAT(r.out, HasSubstr("scan 1:     offset (248.6, -151.5) um, |e| 291.1 +- 0.8 um "
+                                     "at (0.0, 0.0) -> moved to (-248.6, 151.5)"));
+        EXPECT_THAT(r.out, HasSubstr("capture at 200 m: 0.578 -> 0.793"));
+        EXPECT_THAT(r.out, HasSubstr("lateral:    |offset| 21.4 +- 15.3 um"));
+        if (verdict != "aligned") {
+            EXPECT_THAT(r.err, HasSubstr("alignment not reached: verdict not_converged"));
+        }
+        EXPECT_SCRIPT_FOLLOWED(server);
+    }
+}
+
+TEST(LidarctlFocus, HistoryShowsTheOperationAndTheLateralColumn) {
+    json::value cal = canned_calibration();
+    cal.as_object()["operation"] = "calibrate";
+    cal.as_object()["lateral"] = parse(R"({"offset_um":292.2,"sigma_um":1.7,"upper_um":295.0,
+        "note":"z scans"})");
+    json::object history{{"calibrations", json::array{canned_alignment("aligned"), cal}}};
+    FakeServer server({{"focus.history", json::object{}, history, {}, {}, {}}});
+    const CtlRun r = run_lidarctl({"--socket", server.path(), "focus", "history"});
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_THAT(r.out, HasSubstr("operation"));
+    EXPECT_THAT(r.out, HasSubstr("lateral_um"));
+    EXPECT_THAT(r.out, HasSubstr("align "));
+    EXPECT_THAT(r.out, HasSubstr("0.7+-0.6 aligned (2 scans)"));
+    EXPECT_THAT(r.out, HasSubstr("calibrate "));
+    EXPECT_THAT(r.out, HasSubstr("|e| 292.2+-1.7"));
+    EXPECT_SCRIPT_FOLLOWED(server);
+}
+
 TEST(LidarctlFocus, CalibrationThatFailsExitsOne) {
     const std::string done =
         notification("operation.done", parse(R"({"operation":4,"kind":"calibrate","ok":false,
