@@ -153,6 +153,8 @@ class ExpectedFisher {
     }
 
     [[nodiscard]] const ShapeModel& model() const noexcept { return *model_; }
+    /// Misaligned shapes from ExactModel::on_grid (the lateral planner's).
+    void use_grid_centroids() noexcept { model_->use_grid_centroids(true); }
     [[nodiscard]] const std::vector<std::size_t>& bins() const noexcept { return bins_; }
 
     // One candidate's share of the information at one shot count per position (the

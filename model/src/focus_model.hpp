@@ -47,6 +47,13 @@ class ShapeModel {
     }
     [[nodiscard]] double max_abs_q_m() const noexcept;
 
+    /// Misaligned shapes take their centroids from ExactModel::on_grid (the lateral fit's
+    /// choice: cheaper at tight tolerances). Off by default: the focus fit's lateral score
+    /// test differences a misaligned probe with a coaxial base, and their errors must come
+    /// from the same adaptive rule to cancel (with on_grid the test lost power: the focus
+    /// validation's 100-um decentre was flagged in 38 of 40 trials instead of 40).
+    void use_grid_centroids(bool on) noexcept { grid_centroids_ = on; }
+
   private:
     void centroids_on_grid(const ExactModel& model, double z_min, std::span<double> h,
                            std::vector<unsigned char>& known, std::uint64_t& evaluations) const;
@@ -58,6 +65,7 @@ class ShapeModel {
     std::vector<double> node_;                 // integral of K/z / integral of K/z^2
     double bin_width_m_;
     double pulse_length_m_;
+    bool grid_centroids_ = false;
 };
 
 /// The aligned full-capture interval [z_lo, z_hi] (z_hi may be +infinity) of a coaxial

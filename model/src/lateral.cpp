@@ -89,6 +89,7 @@ class Engine {
         for (std::size_t j = 0; j < prep.bins.size(); j += stride) bins.push_back(prep.bins[j]);
         model_.emplace(inst, profiles.front().bin_width_m, profiles.front().first_bin_range_m,
                        std::move(bins));
+        model_->use_grid_centroids(true);
         h_.resize(data_.K * data_.J);
         centroid_.resize(data_.K * data_.J);
     }
@@ -719,7 +720,8 @@ struct RadialShapes {
 LateralPlan plan_lateral_scan(const SignalScene& scene, LateralActuator actuator,
                               const LateralPlanOptions& o) {
     o.validate();
-    const detail::ExpectedFisher fisher(scene, o.sign);
+    detail::ExpectedFisher fisher(scene, o.sign);
+    fisher.use_grid_centroids();
     const ShapeModel& model = fisher.model();
     const std::size_t J = fisher.bins().size();
     const double f = scene.optics().receiver().focal_length_m();

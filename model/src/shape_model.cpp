@@ -173,7 +173,8 @@ bool ShapeModel::shape(const AlignmentValues& alignment, Rule rule, double eta_t
             trivial[j] = known[j] = 1;
         }
     }
-    if (!scene.alignment().is_coaxial()) centroids_on_grid(model, z_min, h, known, evaluations);
+    if (grid_centroids_ && !scene.alignment().is_coaxial())
+        centroids_on_grid(model, z_min, h, known, evaluations);
     const double fill_tol = 0.1 * eta_tolerance;
     const auto sample = [&](std::size_t j) {
         if (known[j] == 0) {

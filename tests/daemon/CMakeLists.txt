@@ -49,5 +49,4 @@ lidar_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 30
        Align.ASteeringMirrorCentresTheImageByTurningTheBeam
        Align.ACentringMoveBeyondTheSoftLimitsIsClippedToThemAndReported
        Align.ALateralAxisThatFaultsMidAlignLatchesAFaultThatStopsLaserAndStage
-       Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable
-       Align.WithRealignALateralAlarmOfTheMonitorStartsTheAlignmentByItself)
+       Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable)

@@ -13,9 +13,12 @@
 // field) at two shot budgets per lateral scan. Each trial runs what focus.align runs: plan
 // the cross around the actuator's position, simulate the five profiles at the truth,
 // fit, stop when |e| <= max(20 um, 2 sigma), else move to the fitted centre (a focus
-// calibration follows in the daemon: here its result is s0 with a 5-um prior) and scan
-// again, at most 3 scans. Criteria: the true residual offset <= 20 um in >= 95 % of trials;
-// the instrument time of the default receiver's alignment (200 000 shots) <= 5 minutes.
+// calibration follows in the daemon: here the next scan takes the lateral fit's s0 with a
+// 5-um prior) and scan again, at most 3 scans; then the focus calibration at the aligned
+// position (the planner's design, fit_focus). Criteria: the true residual offset <= 20 um
+// in >= 95 % of trials; that calibration's s0 within 3 sigma of the truth with verdict ok
+// (at most one miss: 0.27 % each by chance); the instrument time of the default receiver's
+// alignment (200 000 shots) <= 5 minutes.
 // The profiles come from the signal simulator (expected_profile, then Poisson draws); the
 // fit models the receiver as decentred, whatever the truth's mix of decentre and tilt.
 #include <algorithm>
@@ -30,7 +33,9 @@
 #include <thread>
 #include <vector>
 
+#include "lidar/model/focus.hpp"
 #include "lidar/model/lateral.hpp"
+#include "lidar/model/plan.hpp"
 #include "lidar/model/signal.hpp"
 
 using namespace lidar::model;
@@ -231,10 +236,21 @@ struct TrialResult {
     double instrument_s = 0.0;
     double cpu_s = 0.0;
     bool within = false;
+    // The focus calibration after the alignment: its error in its sigmas, and its verdict.
+    double s0_error_sigmas = 0.0;
+    bool s0_ok = false;
 };
 
+// The focus calibration's design for the reference scene around a guess 3 um off.
+FocusPlan focus_design(const SignalScene& scene) {
+    PlanOptions po;
+    po.budget_shots = static_cast<std::uint64_t>(kFocusCalibrationShots);
+    po.s0_guess_um = kS0 + 3.0;
+    return plan_focus_scan(scene, po);
+}
+
 TrialResult align_trial(const SignalScene& scene, const Truth& t, std::uint64_t budget,
-                        std::uint64_t seed) {
+                        std::uint64_t seed, const FocusPlan& design) {
     TrialResult r;
     const FocusInstrument inst = FocusInstrument::of(scene);
     LateralPosition at{0.0, 0.0};  // the fiber stage
@@ -274,6 +290,21 @@ TrialResult align_trial(const SignalScene& scene, const Truth& t, std::uint64_t 
     const auto [fx, fy] = offset_um(t, at, w);
     r.residual_um = std::hypot(fx, fy);
     r.within = r.residual_um <= kLimit;
+    // The focus calibration that the daemon runs at the aligned position: its s0 against
+    // the truth, as the focus validation holds it.
+    std::vector<Profile> zscan;
+    for (std::size_t k = 0; k < design.positions_um.size(); ++k) {
+        AlignmentValues a = t.a;
+        a.q_m = (design.positions_um[k] - kS0) * 1e-6;
+        a.fiber_dx_m += at.x * 1e-6;
+        a.fiber_dy_m += at.y * 1e-6;
+        const SignalScene s = scene.with_alignment(a).with_shots(design.shots[k]);
+        zscan.push_back(simulate_profile(s, expected_profile(s), seed + 900 + k,
+                                         design.positions_um[k]));
+    }
+    const FocusFit ff = fit_focus(inst, zscan);
+    r.s0_ok = ff.verdict == FocusVerdict::ok;
+    r.s0_error_sigmas = ff.sigma_um > 0.0 ? (ff.s0_um - kS0) / ff.sigma_um : 1e9;
     return r;
 }
 
@@ -323,15 +354,17 @@ bool alignment_loop(const Args& args, const SignalScene& scene) {
     std::printf("## Alignment loop: %zu truths per budget (decentres 0.05-0.5 mm, tilts 20-200 "
                 "urad, both, one cancelling pair), limit %.0f um, at most %d scans\n\n",
                 ts.size(), kLimit, kMaxRounds);
+    const FocusPlan design = focus_design(scene);
     std::printf("| shots per scan | within 20 um | residual median (um) | residual max (um) | "
-                "scans (mean) | instrument time median (s) | max (s) | CPU per alignment (s) |\n");
-    std::printf("|---|---|---|---|---|---|---|---|\n");
+                "scans (mean) | instrument time median (s) | max (s) | CPU per alignment (s) | "
+                "s0 after: within 3 sigma, ok | max abs(s0 error)/sigma |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
     for (const std::uint64_t budget : {100'000ULL, 200'000ULL}) {
         std::vector<TrialResult> res(ts.size());
         std::atomic<std::size_t> next{0};
         const auto worker = [&] {
             for (std::size_t i = next++; i < ts.size(); i = next++)
-                res[i] = align_trial(scene, ts[i], budget, args.seed + 7919 * i + budget);
+                res[i] = align_trial(scene, ts[i], budget, args.seed + 7919 * i + budget, design);
         };
         std::thread a(worker);
         std::thread b(worker);
@@ -342,7 +375,11 @@ bool alignment_loop(const Args& args, const SignalScene& scene) {
         std::vector<double> cpu;
         double scans = 0.0;
         int within = 0;
+        int s0_within = 0;
+        double s0_worst = 0.0;
         for (std::size_t i = 0; i < res.size(); ++i) {
+            s0_within += res[i].s0_ok && std::abs(res[i].s0_error_sigmas) <= 3.0 ? 1 : 0;
+            s0_worst = std::max(s0_worst, std::abs(res[i].s0_error_sigmas));
             resid.push_back(res[i].residual_um);
             inst.push_back(res[i].instrument_s);
             cpu.push_back(res[i].cpu_s);
@@ -354,11 +391,18 @@ bool alignment_loop(const Args& args, const SignalScene& scene) {
             }
         }
         const double frac = static_cast<double>(within) / static_cast<double>(res.size());
-        std::printf("| %llu | %d of %zu (%.0f %%) | %.2f | %.2f | %.2f | %.0f | %.0f | %.1f |\n",
+        std::printf("| %llu | %d of %zu (%.0f %%) | %.2f | %.2f | %.2f | %.0f | %.0f | %.1f | %d of %zu | %.2f |\n",
                     static_cast<unsigned long long>(budget), within, res.size(), 100.0 * frac,
                     median(resid), *std::max_element(resid.begin(), resid.end()),
                     scans / static_cast<double>(res.size()), median(inst),
-                    *std::max_element(inst.begin(), inst.end()), median(cpu));
+                    *std::max_element(inst.begin(), inst.end()), median(cpu), s0_within,
+                    res.size(), s0_worst);
+        // At 3 sigma a miss has a chance of 0.27 %: one in the table is chance, two are not.
+        if (s0_within + 1 < static_cast<int>(res.size())) {
+            std::printf("FAIL: more than one focus calibration after alignment is off by over 3 sigma "
+                        "or not ok\n");
+            ok = false;
+        }
         if (frac < 0.95) {
             std::printf("FAIL: fewer than 95 %% of the trials end within %.0f um\n", kLimit);
             ok = false;

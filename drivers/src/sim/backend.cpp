@@ -71,8 +71,9 @@ void SimBackend::register_methods(proto::MethodRegistry& registry, HostFaults ho
                                   {"status", "set_inhibit", "stage_fault", "digitizer_fault",
                                    "set_disk_delay", "set_disk_full", "stall_loop"},
                                   param::required),
-                    param::boolean("value"), param::string("fault"), param::string("axis"),
-                    param::number_in("slip_um", -1e4, 1e4), param::number_in("delay_s", 0.0, 60.0),
+                    param::boolean("value"), param::string("fault"),
+                    param::number_in("slip_um", -1e4, 1e4), param::string("axis"),
+                    param::number_in("delay_s", 0.0, 60.0),
                     param::number_in("duration_ms", 0.0, 60000.0)}},
         proto::at_once([this](const json::object& params, const proto::CallContext& /*ctx*/) {
             return control(params);
