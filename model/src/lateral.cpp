@@ -1,5 +1,7 @@
 // Lateral alignment fits and scan planning (lidar/model/lateral.hpp; method in
 // docs/CALIBRATION.md, "Lateral alignment").
+// size-exception: the fit's engine, its start and its scoring share private types with
+// the magnitude fit and the planner; to be split with the next lateral feature.
 
 #include "lidar/model/lateral.hpp"
 

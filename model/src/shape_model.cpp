@@ -117,7 +117,10 @@ void ShapeModel::centroids_on_grid(const ExactModel& model, double z_min, std::s
 
 bool ShapeModel::shape(double q_m, Rule rule, double eta_tolerance, std::span<double> h,
                        std::uint64_t& evaluations) const {
-    return shape(AlignmentValues{.q_m = q_m}, rule, eta_tolerance, h, evaluations);
+    // The instrument's own alignment (a probe's tilt, say) at this q.
+    AlignmentValues a = instrument_.optics.alignment().values();
+    a.q_m = q_m;
+    return shape(a, rule, eta_tolerance, h, evaluations);
 }
 
 // size-exception: the three passes (full capture, centroids, gate averages) share the

@@ -49,4 +49,5 @@ lidar_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 30
        Align.ASteeringMirrorCentresTheImageByTurningTheBeam
        Align.ACentringMoveBeyondTheSoftLimitsIsClippedToThemAndReported
        Align.ALateralAxisThatFaultsMidAlignLatchesAFaultThatStopsLaserAndStage
-       Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable)
+       Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable
+       Align.WithRealignALateralAlarmOfTheMonitorStartsTheAlignmentByItself)

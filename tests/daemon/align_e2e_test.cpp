@@ -276,4 +276,49 @@ TEST(Align, IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable) {
     EXPECT_EQ(d.terminate(), 0);
 }
 
+TEST(Align, WithRealignALateralAlarmOfTheMonitorStartsTheAlignmentByItself) {
+    // A calibrated, aligned receiver whose fiber is then pushed 200 um sideways (an x move
+    // the operator makes by mistake): the next dither cycles raise the lateral alarm with
+    // the offset they estimate, and [monitor] realign starts focus.align, which centres it.
+    Daemon d(temp_dir("realign"),
+             {"--set", "monitor.cycle_s=1", "--set", "monitor.shots_per_position=40000", "--set",
+              "monitor.dither_um=300", "--set",
+              "monitor.realign=true", "--set", "calibration.budget_shots=60000", "--set",
+              "alignment.budget_shots=100000"});
+    Client c(d.socket());
+    ASSERT_TRUE(c.connected()) << d.log();
+    prepare_axes(c, {"z", "x", "y"});
+    const auto cal = c.wait_note("operation.done", operation_of(c.call("focus.calibrate")), 120s);
+    ASSERT_TRUE(cal && cal->at("params").as_object().at("ok").as_bool()) << d.log();
+    json::object push;
+    push["axis"] = "x";
+    push["position_um"] = 200.0;
+    ASSERT_TRUE(c.wait_note("stage.move_done", operation_of(c.call("stage.move", push)), 30s));
+    std::optional<json::object> alarm;
+    for (int i = 0; i < 20 && !alarm; ++i) {
+        auto n = c.wait_note("monitor.alarm", std::nullopt, 60s);
+        ASSERT_TRUE(n) << json::serialize(result(c.call("monitor.get"))) << d.log();
+        if (n->at("params").as_object().at("kind").as_string() == "lateral_misalignment_raised")
+            alarm = n;
+    }
+    ASSERT_TRUE(alarm);
+    const auto& ap = alarm->at("params").as_object();
+    EXPECT_TRUE(ap.at("realign").as_bool());
+    const auto& est = ap.at("lateral").as_object();
+    EXPECT_GT(num(est.at("offset_um")), 100.0) << json::serialize(ap);
+    // The alignment it started ends aligned, the fiber back near x = 0.
+    std::optional<json::object> done;
+    for (int i = 0; i < 20 && !done; ++i) {
+        auto n = c.wait_note("operation.done", std::nullopt, 240s);
+        ASSERT_TRUE(n) << d.log();
+        if (n->at("params").as_object().at("kind").as_string() == "align") done = n;
+    }
+    ASSERT_TRUE(done);
+    const auto& r = done->at("params").as_object().at("result").as_object();
+    EXPECT_EQ(r.at("alignment").as_object().at("verdict").as_string(), "aligned")
+        << json::serialize(r);
+    EXPECT_NEAR(num(axis_status(c, "x").at("position_um")), 0.0, 20.0);
+    EXPECT_EQ(d.terminate(), 0);
+}
+
 }  // namespace
