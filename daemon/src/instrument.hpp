@@ -193,6 +193,7 @@ class Instrument {
     void align_fit();
     void align_move(const model::LateralFit& fit);
     void align_finish(std::string verdict, std::string reason);
+    bool align_move_failed(const drivers::MoveDone& d, drivers::Axis axis);
     void run_acquisition(std::uint32_t shots, bool record,
                          std::function<void(drivers::Result<drivers::AcquiredProfile>)> done);
     void move_target_for(double s0_um, model::TargetMode mode, std::optional<double> q_um,

@@ -28,6 +28,17 @@ const std::vector<double> kCaptureRanges_m{200.0, 500.0, 1000.0, 2000.0, 5000.0}
 
 }  // namespace
 
+// A failed move of the alignment ends it: cancelled (a halt, focus.cancel), or with a latched
+// fault that stops the laser and the stage. True when it failed.
+bool Instrument::align_move_failed(const drivers::MoveDone& d, Axis axis) {
+    if (d.result.ok()) return false;
+    if (d.result.error().code == drivers::errc::cancelled || op_->cancelled)
+        finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
+    else
+        latch_fault(d.result.error(), "stage axis " + std::string(drivers::to_string(axis)));
+    return true;
+}
+
 proto::Result<json::object> Instrument::align(const AlignRequest& request, SessionId origin) {
     if (auto refused = refuse_new_operation()) return *refused;
     const auto t = dev_->trigger->status();
@@ -271,11 +282,7 @@ void Instrument::align_scan_step() {
         }
         dev_->stage->move(axis, where, [this, id, next, i, axis](const drivers::MoveDone& d) {
             if (!op_ || op_->id != id) return;
-            if (!d.result.ok()) {
-                if (d.result.error().code == drivers::errc::cancelled || op_->cancelled)
-                    finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
-                else
-                    latch_fault(d.result.error(), "stage axis " + std::string(drivers::to_string(axis)));
+            if (align_move_failed(d, axis)) {
                 return;
             }
             (*next)(i + 1);
@@ -401,12 +408,7 @@ void Instrument::align_move(const model::LateralFit& fit) {
     const std::uint64_t id = op_->id;
     auto after_y = [this, id](const drivers::MoveDone& d) {
         if (!op_ || op_->id != id) return;
-        if (!d.result.ok()) {
-            if (d.result.error().code == drivers::errc::cancelled || op_->cancelled)
-                finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
-            else
-                latch_fault(d.result.error(),
-                            "stage axis " + std::string(drivers::to_string(op_->align->ay)));
+        if (align_move_failed(d, op_->align->ay)) {
             return;
         }
         if (op_->cancelled) {
@@ -425,12 +427,7 @@ void Instrument::align_move(const model::LateralFit& fit) {
     };
     dev_->stage->move(st.ax, tx, [this, id, ty, after_y](const drivers::MoveDone& d) {
         if (!op_ || op_->id != id) return;
-        if (!d.result.ok()) {
-            if (d.result.error().code == drivers::errc::cancelled || op_->cancelled)
-                finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
-            else
-                latch_fault(d.result.error(),
-                            "stage axis " + std::string(drivers::to_string(op_->align->ax)));
+        if (align_move_failed(d, op_->align->ax)) {
             return;
         }
         dev_->stage->move(op_->align->ay, ty, after_y);
@@ -478,12 +475,7 @@ void Instrument::align_finish(std::string verdict, std::string reason) {
             const auto [axis, where] = (*moves)[i];
             dev_->stage->move(axis, where, [this, id, next, i, axis](const drivers::MoveDone& d) {
                 if (!op_ || op_->id != id) return;
-                if (!d.result.ok()) {
-                    if (d.result.error().code == drivers::errc::cancelled || op_->cancelled)
-                        finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
-                    else
-                        latch_fault(d.result.error(),
-                                    "stage axis " + std::string(drivers::to_string(axis)));
+                if (align_move_failed(d, axis)) {
                     return;
                 }
                 (*next)(i + 1);
