@@ -30,12 +30,13 @@
 #include <lidar/model/lateral.hpp>
 #include <lidar/model/monitor.hpp>
 #include <lidar/proto/message.hpp>
+#include <lidar/proto/registry.hpp>
 #include <lidar/proto/result.hpp>
 #include <memory>
 #include <optional>
 #include <string>
-
-#include <lidar/proto/registry.hpp>
+#include <utility>
+#include <vector>
 
 #include "devices.hpp"
 #include "disk_writer.hpp"
@@ -194,6 +195,16 @@ class Instrument {
     void align_move(const model::LateralFit& fit);
     void align_finish(std::string verdict, std::string reason);
     bool align_move_failed(const drivers::MoveDone& d, drivers::Axis axis);
+    struct MoveChain {
+        std::uint64_t id;  // the operation the moves belong to
+        std::vector<std::pair<drivers::Axis, double>> moves;
+        std::size_t next;
+        std::function<void()> then;
+        const char* what;  // names the targets in an error
+    };
+    void align_moves(std::vector<std::pair<drivers::Axis, double>> moves, const char* what,
+                     std::function<void()> then);
+    void align_move_step(std::shared_ptr<MoveChain> chain);
     void run_acquisition(std::uint32_t shots, bool record,
                          std::function<void(drivers::Result<drivers::AcquiredProfile>)> done);
     void move_target_for(double s0_um, model::TargetMode mode, std::optional<double> q_um,

@@ -39,6 +39,41 @@ bool Instrument::align_move_failed(const drivers::MoveDone& d, Axis axis) {
     return true;
 }
 
+// The moves one after another, each completion starting the next, then `then`. A target
+// outside the stage's range ends the operation before the move; a cancel between moves ends
+// it as cancelled; a failed move ends it through align_move_failed. Each step's handler owns
+// what the later steps need, so nothing outlives the chain.
+void Instrument::align_moves(std::vector<std::pair<Axis, double>> moves, const char* what,
+                             std::function<void()> then) {
+    auto chain =
+        std::make_shared<MoveChain>(MoveChain{op_->id, std::move(moves), 0, std::move(then), what});
+    align_move_step(std::move(chain));
+}
+
+void Instrument::align_move_step(std::shared_ptr<MoveChain> chain) {
+    if (!op_ || op_->id != chain->id) return;
+    if (op_->cancelled) {
+        finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
+        return;
+    }
+    if (chain->next == chain->moves.size()) {
+        chain->then();
+        return;
+    }
+    const auto [axis, where] = chain->moves[chain->next++];
+    if (auto bad = check_target(axis, chain->what, where)) {
+        finish_operation(
+            rpc(proto::kInternalError,
+                std::string(chain->what) + " outside the stage's range: " + bad->message));
+        return;
+    }
+    dev_->stage->move(axis, where, [this, chain, axis](const drivers::MoveDone& d) {
+        if (!op_ || op_->id != chain->id) return;
+        if (align_move_failed(d, axis)) return;
+        align_move_step(chain);
+    });
+}
+
 proto::Result<json::object> Instrument::align(const AlignRequest& request, SessionId origin) {
     if (auto refused = refuse_new_operation()) return *refused;
     const auto t = dev_->trigger->status();
@@ -126,8 +161,7 @@ void Instrument::align_next() {
         }
     }
     if (st.at_limit) {
-        align_finish("at_limit",
-                     "the centring move was clipped to the lateral axes' soft limits");
+        align_finish("at_limit", "the centring move was clipped to the lateral axes' soft limits");
         return;
     }
     progress(static_cast<double>(st.round) / static_cast<double>(st.max_rounds + 1),
@@ -190,9 +224,10 @@ void Instrument::align_next() {
             s.positions.clear();
             s.index = 0;
             op_->profiles.clear();
-            spdlog::info("alignment scan {}: cross of {:.0f} um at z {:.1f} um, expected sigma "
-                         "{:.2f} um",
-                         s.round + 1, plan->step_um, plan->z_um, plan->expected_sigma_um);
+            spdlog::info(
+                "alignment scan {}: cross of {:.0f} um at z {:.1f} um, expected sigma "
+                "{:.2f} um",
+                s.round + 1, plan->step_um, plan->z_um, plan->expected_sigma_um);
             align_scan_step();
         });
     });
@@ -216,9 +251,10 @@ void Instrument::align_scan_step() {
     for (std::size_t k = st.index; k < n; ++k)
         remaining += static_cast<double>(st.plan.shots[k]) / rate;
     // Each later round: another scan and a focus calibration, at most.
-    remaining += static_cast<double>(st.max_rounds - st.round - 1) *
-                 static_cast<double>(cfg_.alignment.budget_shots + cfg_.calibration.plan.budget_shots) /
-                 rate;
+    remaining +=
+        static_cast<double>(st.max_rounds - st.round - 1) *
+        static_cast<double>(cfg_.alignment.budget_shots + cfg_.calibration.plan.budget_shots) /
+        rate;
     const double fraction =
         (static_cast<double>(st.round) + static_cast<double>(st.index) / static_cast<double>(n)) /
         static_cast<double>(st.max_rounds + 1);
@@ -227,17 +263,10 @@ void Instrument::align_scan_step() {
              remaining);
     const model::LateralPosition target = st.plan.positions[st.index];
     const std::uint64_t id = op_->id;
-    // z, then x (or tip), then y (or tilt); each completion starts the next.
-    const std::vector<std::pair<Axis, double>> moves{
-        {Axis::z, st.plan.z_um}, {st.ax, target.x}, {st.ay, target.y}};
-    auto next = std::make_shared<std::function<void(std::size_t)>>();
-    *next = [this, id, moves, next, target](std::size_t i) {
-        if (!op_ || op_->id != id) return;
-        if (op_->cancelled) {
-            finish_operation(rpc(proto::kCancelled, "alignment cancelled"));
-            return;
-        }
-        if (i == moves.size()) {
+    // z, then x (or tip), then y (or tilt); then settle and acquire.
+    align_moves(
+        {{Axis::z, st.plan.z_um}, {st.ax, target.x}, {st.ay, target.y}}, "lateral scan",
+        [this, id, target] {
             auto timer = std::make_shared<asio::steady_timer>(
                 io_, std::chrono::milliseconds(static_cast<std::int64_t>(
                          1000.0 * cfg_.calibration.settle_s / dev_->time_scale())));
@@ -260,10 +289,9 @@ void Instrument::align_scan_step() {
                                             latch_fault(p.error(), "digitizer");
                                             return;
                                         }
-                                        finish_operation(
-                                            op_->cancelled
-                                                ? rpc(proto::kCancelled, "alignment cancelled")
-                                                : device_rpc(p.error()));
+                                        finish_operation(op_->cancelled ? rpc(proto::kCancelled,
+                                                                              "alignment cancelled")
+                                                                        : device_rpc(p.error()));
                                         return;
                                     }
                                     op_->profiles.push_back(to_model_profile(p.value(), z));
@@ -272,23 +300,7 @@ void Instrument::align_scan_step() {
                                     align_scan_step();
                                 });
             });
-            return;
-        }
-        const auto [axis, where] = moves[i];
-        if (auto bad = check_target(axis, "lateral scan", where)) {
-            finish_operation(rpc(proto::kInternalError, "lateral scan outside the stage's "
-                                                        "range: " + bad->message));
-            return;
-        }
-        dev_->stage->move(axis, where, [this, id, next, i, axis](const drivers::MoveDone& d) {
-            if (!op_ || op_->id != id) return;
-            if (align_move_failed(d, axis)) {
-                return;
-            }
-            (*next)(i + 1);
         });
-    };
-    (*next)(0);
 }
 
 void Instrument::align_fit() {
@@ -327,19 +339,21 @@ void Instrument::align_fit() {
             if (fit->verdict == model::LateralVerdict::ok) s.best_centre = fit->centre;
             const double w = cfg_.scene.optics().receiver().focal_length_m() +
                              cfg_.calibration.plan.sign * (s.plan.z_um - fit->s0_um) * 1e-6;
-            const double ex = fit->offset_x_um + 1e6 * model::decentre_equivalent_m(s.actuator, c.x, w);
-            const double ey = fit->offset_y_um + 1e6 * model::decentre_equivalent_m(s.actuator, c.y, w);
+            const double ex =
+                fit->offset_x_um + 1e6 * model::decentre_equivalent_m(s.actuator, c.x, w);
+            const double ey =
+                fit->offset_y_um + 1e6 * model::decentre_equivalent_m(s.actuator, c.y, w);
             const double residual = std::hypot(ex, ey);
             // sigma of |e| along e (the rms of both axes when e is too small to have one).
-            double sigma = std::sqrt(0.5 * (fit->sigma_x_um * fit->sigma_x_um +
-                                            fit->sigma_y_um * fit->sigma_y_um));
+            double sigma = std::sqrt(
+                0.5 * (fit->sigma_x_um * fit->sigma_x_um + fit->sigma_y_um * fit->sigma_y_um));
             if (residual > 0.0) {
                 const double ux = ex / residual;
                 const double uy = ey / residual;
-                sigma = std::sqrt(ux * ux * fit->sigma_x_um * fit->sigma_x_um +
-                                  2.0 * ux * uy * fit->correlation * fit->sigma_x_um *
-                                      fit->sigma_y_um +
-                                  uy * uy * fit->sigma_y_um * fit->sigma_y_um);
+                sigma =
+                    std::sqrt(ux * ux * fit->sigma_x_um * fit->sigma_x_um +
+                              2.0 * ux * uy * fit->correlation * fit->sigma_x_um * fit->sigma_y_um +
+                              uy * uy * fit->sigma_y_um * fit->sigma_y_um);
             }
             AlignRound r;
             r.actuator_x = c.x;
@@ -357,10 +371,11 @@ void Instrument::align_fit() {
             s.record.limit_um = std::max(s.limit_um, 2.0 * sigma);
             if (!s.first_residual_um) s.first_residual_um = residual;
             ++s.round;
-            spdlog::info("alignment scan {}: offset ({:.1f}, {:.1f}) um, |e| {:.1f} +- {:.1f} um "
-                         "at the scan's centre, verdict {}",
-                         s.round, fit->offset_x_um, fit->offset_y_um, residual, sigma,
-                         model::to_string(fit->verdict));
+            spdlog::info(
+                "alignment scan {}: offset ({:.1f}, {:.1f}) um, |e| {:.1f} +- {:.1f} um "
+                "at the scan's centre, verdict {}",
+                s.round, fit->offset_x_um, fit->offset_y_um, residual, sigma,
+                model::to_string(fit->verdict));
             if (fit->verdict != model::LateralVerdict::ok) {
                 align_finish("not_constrained", "lateral fit: " + fit->reason);
                 return;
@@ -418,7 +433,8 @@ void Instrument::align_move(const model::LateralFit& fit) {
         // The focus moves with the centring (the image's blur changes): calibrate it again,
         // planned around the lateral fit's s0. Its progress fills the rest of the round.
         const AlignState& s = *op_->align;
-        op_->progress_base = (static_cast<double>(s.round) - 0.5) / static_cast<double>(s.max_rounds + 1);
+        op_->progress_base =
+            (static_cast<double>(s.round) - 0.5) / static_cast<double>(s.max_rounds + 1);
         op_->progress_span = 0.5 / static_cast<double>(s.max_rounds + 1);
         if (auto refused = start_focus_scan(std::nullopt, cfg_.calibration.shots_per_position,
                                             op_->align->s0_um)) {
@@ -453,7 +469,8 @@ void Instrument::align_finish(std::string verdict, std::string reason) {
         }
         const auto clip = [&](Axis a, double v) {
             const auto& m = dev_->stage->settings(a);
-            return std::clamp(v, m.min_um + m.backlash_um + m.deadband_um, m.max_um - m.deadband_um);
+            return std::clamp(v, m.min_um + m.backlash_um + m.deadband_um,
+                              m.max_um - m.deadband_um);
         };
         tx = clip(st.ax, tx);
         ty = clip(st.ay, ty);
@@ -462,26 +479,8 @@ void Instrument::align_finish(std::string verdict, std::string reason) {
                               ? good->target_position_um
                               : dev_->stage->snapshot(Axis::z).position_um.value_or(0.0);
         progress(0.97, "moving to the aligned position", 0.0);
-        const std::uint64_t id = op_->id;
-        auto moves = std::make_shared<std::vector<std::pair<Axis, double>>>(
-            std::vector<std::pair<Axis, double>>{{st.ax, tx}, {st.ay, ty}, {Axis::z, tz}});
-        auto next = std::make_shared<std::function<void(std::size_t)>>();
-        *next = [this, id, moves, next, verdict, reason](std::size_t i) mutable {
-            if (!op_ || op_->id != id) return;
-            if (i == moves->size()) {
-                align_finish(verdict, reason);
-                return;
-            }
-            const auto [axis, where] = (*moves)[i];
-            dev_->stage->move(axis, where, [this, id, next, i, axis](const drivers::MoveDone& d) {
-                if (!op_ || op_->id != id) return;
-                if (align_move_failed(d, axis)) {
-                    return;
-                }
-                (*next)(i + 1);
-            });
-        };
-        (*next)(0);
+        align_moves({{st.ax, tx}, {st.ay, ty}, {Axis::z, tz}}, "aligned position",
+                    [this, verdict, reason]() mutable { align_finish(verdict, reason); });
         return;
     }
     st.finishing = true;
