@@ -195,6 +195,8 @@ class Instrument {
     void align_move(const model::LateralFit& fit);
     void align_finish(std::string verdict, std::string reason);
     bool align_move_failed(const drivers::MoveDone& d, drivers::Axis axis);
+    // The nearest target inside the axis's plannable window (AxisMotionSettings).
+    [[nodiscard]] double clip_to_targets(drivers::Axis axis, double target_um) const;
     struct MoveChain {
         std::uint64_t id;  // the operation the moves belong to
         std::vector<std::pair<drivers::Axis, double>> moves;

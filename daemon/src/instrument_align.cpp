@@ -39,6 +39,11 @@ bool Instrument::align_move_failed(const drivers::MoveDone& d, Axis axis) {
     return true;
 }
 
+double Instrument::clip_to_targets(Axis axis, double target_um) const {
+    const auto& m = dev_->stage->settings(axis);
+    return std::clamp(target_um, m.lowest_target_um(), m.highest_target_um());
+}
+
 // The moves one after another, each completion starting the next, then `then`. A target
 // outside the stage's range ends the operation before the move; a cancel between moves ends
 // it as cancelled; a failed move ends it through align_move_failed. Each step's handler owns
@@ -176,21 +181,18 @@ void Instrument::align_next() {
     const auto sx = dev_->stage->snapshot(st.ax);
     const auto sy = dev_->stage->snapshot(st.ay);
     po.centre = {sx.position_um.value_or(0.0), sy.position_um.value_or(0.0)};
-    const auto limits = [&](Axis a, double& lo, double& hi) {
-        const auto& m = dev_->stage->settings(a);
-        lo = m.min_um + m.backlash_um + m.deadband_um;
-        hi = m.max_um - m.deadband_um;
-    };
-    limits(st.ax, po.x_min, po.x_max);
-    limits(st.ay, po.y_min, po.y_max);
+    const auto& stage = *dev_->stage;
+    po.x_min = stage.settings(st.ax).lowest_target_um();
+    po.x_max = stage.settings(st.ax).highest_target_um();
+    po.y_min = stage.settings(st.ay).lowest_target_um();
+    po.y_max = stage.settings(st.ay).highest_target_um();
     po.centre.x = std::clamp(po.centre.x, po.x_min, po.x_max);
     po.centre.y = std::clamp(po.centre.y, po.y_min, po.y_max);
     po.step_um = cfg_.alignment.steps_um;
     po.q_m.clear();
     // Candidate z positions inside the focus axis's limits.
-    double zlo = 0.0;
-    double zhi = 0.0;
-    limits(Axis::z, zlo, zhi);
+    const double zlo = stage.settings(Axis::z).lowest_target_um();
+    const double zhi = stage.settings(Axis::z).highest_target_um();
     for (const double q_um : cfg_.alignment.q_um) {
         const double z = st.s0_um + po.sign * q_um;
         if (z >= zlo && z <= zhi) po.q_m.push_back(q_um * 1e-6);
@@ -399,19 +401,8 @@ void Instrument::align_fit() {
 // The centring move (clipped to the soft limits), then a focus calibration.
 void Instrument::align_move(const model::LateralFit& fit) {
     AlignState& st = *op_->align;
-    double lo_x = 0.0;
-    double hi_x = 0.0;
-    double lo_y = 0.0;
-    double hi_y = 0.0;
-    const auto limits = [&](Axis a, double& lo, double& hi) {
-        const auto& m = dev_->stage->settings(a);
-        lo = m.min_um + m.backlash_um + m.deadband_um;
-        hi = m.max_um - m.deadband_um;
-    };
-    limits(st.ax, lo_x, hi_x);
-    limits(st.ay, lo_y, hi_y);
-    const double tx = std::clamp(fit.centre.x, lo_x, hi_x);
-    const double ty = std::clamp(fit.centre.y, lo_y, hi_y);
+    const double tx = clip_to_targets(st.ax, fit.centre.x);
+    const double ty = clip_to_targets(st.ay, fit.centre.y);
     st.at_limit = tx != fit.centre.x || ty != fit.centre.y;
     st.record.rounds.back().moved_x = tx;
     st.record.rounds.back().moved_y = ty;
@@ -467,13 +458,8 @@ void Instrument::align_finish(std::string verdict, std::string reason) {
             tx = st.best_centre->x;
             ty = st.best_centre->y;
         }
-        const auto clip = [&](Axis a, double v) {
-            const auto& m = dev_->stage->settings(a);
-            return std::clamp(v, m.min_um + m.backlash_um + m.deadband_um,
-                              m.max_um - m.deadband_um);
-        };
-        tx = clip(st.ax, tx);
-        ty = clip(st.ay, ty);
+        tx = clip_to_targets(st.ax, tx);
+        ty = clip_to_targets(st.ay, ty);
         const CalibrationRecord* good = history_.empty() ? nullptr : &history_.back();
         const double tz = good && good->ok && std::isfinite(good->target_position_um)
                               ? good->target_position_um

@@ -84,8 +84,8 @@ std::optional<RpcError> Instrument::start_focus_scan(
         // Candidate positions s = s0_guess + sign * q stay inside the soft limits, with room
         // for the backlash approach.
         const auto& motion = dev_->stage->settings(Axis::z);
-        const double lo_um = motion.min_um + motion.backlash_um + motion.deadband_um;
-        const double hi_um = motion.max_um - motion.deadband_um;
+        const double lo_um = motion.lowest_target_um();
+        const double hi_um = motion.highest_target_um();
         const double sign = plan.sign >= 0 ? 1.0 : -1.0;
         const double q_a = sign * (lo_um - plan.s0_guess_um) * 1e-6;
         const double q_b = sign * (hi_um - plan.s0_guess_um) * 1e-6;

@@ -31,6 +31,14 @@ std::string fmt_um(double v) {
 
 }  // namespace
 
+double AxisMotionSettings::lowest_target_um() const {
+    return min_um + deadband_um + (approach == ApproachSide::positive ? backlash_um : 0.0);
+}
+
+double AxisMotionSettings::highest_target_um() const {
+    return max_um - deadband_um - (approach == ApproachSide::negative ? backlash_um : 0.0);
+}
+
 void AxisMotionSettings::validate() const {
     const std::string where = fmt::format("stage axis {}: ", to_string(axis));
     auto fail = [&](const std::string& what) { throw std::invalid_argument(where + what); };

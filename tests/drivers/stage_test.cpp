@@ -174,6 +174,35 @@ TEST(FocusStage, BacklashPrePositionMustLieInsideTheSoftLimits) {
     EXPECT_NEAR(*rig.stage->snapshot(Axis::z).position_um, 1000.0, 0.11);
 }
 
+// The window operations plan in: its edges are reachable whichever side the axis
+// approaches from, one step past the edge on the approach side needs a pre-position outside
+// the soft limits.
+TEST(FocusStage, ThePlannableWindowLeavesRoomForTheBacklashApproach) {
+    for (const ApproachSide side : {ApproachSide::positive, ApproachSide::negative}) {
+        AxisMotionSettings m;
+        m.min_um = 0;
+        m.max_um = 5000;
+        m.backlash_um = 50;
+        m.deadband_um = 1;
+        m.approach = side;
+        const bool positive = side == ApproachSide::positive;
+        EXPECT_DOUBLE_EQ(m.lowest_target_um(), positive ? 51.0 : 1.0);
+        EXPECT_DOUBLE_EQ(m.highest_target_um(), positive ? 4999.0 : 4949.0);
+        Rig rig({}, m);
+        rig.home_ok();
+        // Start on the far side of each edge so that the final approach needs its pre-position.
+        ASSERT_TRUE(rig.move(4000).result.ok());
+        EXPECT_TRUE(rig.move(m.lowest_target_um()).result.ok()) << static_cast<int>(side);
+        ASSERT_TRUE(rig.move(1000).result.ok());
+        EXPECT_TRUE(rig.move(m.highest_target_um()).result.ok()) << static_cast<int>(side);
+        ASSERT_TRUE(rig.move(positive ? 4000 : 1000).result.ok());
+        const MoveDone past = rig.move(positive ? m.lowest_target_um() - 2.0 - m.deadband_um
+                                                : m.highest_target_um() + 2.0 + m.deadband_um);
+        ASSERT_FALSE(past.result.ok());
+        EXPECT_EQ(past.result.error().code, errc::soft_limit);
+    }
+}
+
 // A controller that stops short of its target on its first `short_moves` moves.
 class ShortStopping final : public AxisController {
   public:

@@ -67,6 +67,10 @@ struct AxisMotionSettings {
 
     // Throws std::invalid_argument naming the axis and field.
     void validate() const;
+    // The targets an operation may plan for: the backlash pre-position (on the side the
+    // final approach comes from) and the deadband stay inside the soft limits.
+    [[nodiscard]] double lowest_target_um() const;
+    [[nodiscard]] double highest_target_um() const;
 };
 
 struct AxisSetup {
