@@ -4,4 +4,5 @@
 list(APPEND LIDAR_DRIVERS_TEST_SOURCES
   licel/protocol_test.cpp
   licel/digitizer_test.cpp
+  licel/library_sequence_test.cpp
   licel/server_process.cpp)

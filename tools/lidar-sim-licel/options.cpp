@@ -1,5 +1,6 @@
 #include "options.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <limits>
@@ -24,15 +25,21 @@ constexpr Spec kSpecs[] = {
      "1: shots at the laser's real rate; K > 1: K times faster; 0: as fast\n"
      "    as possible (default 1)"},
     {"--seed", "N", "seed of the first profile; profile k uses N + k (default 1)"},
-    {"--recorder", "N", "transient recorder number that SELECT accepts, 0..15 (default 0)"},
+    {"--recorder", "LIST",
+     "the transient recorders installed: numbers 0..15, comma-separated\n"
+     "    (default 0); each acquires the same return with its own noise"},
     {"--channels", "WHICH", "photon, analog or both (default both)"},
     {"--adc-bits", "B", "analog ADC bits reported by TRTYPE?, 12 or 16 (default 12)"},
     {"--pc-bits", "B", "photon counter bits reported by TRTYPE?, 4, 6 or 8 (default 4)"},
     {"--delay-ms", "D", "fault: every reply D ms late (default 0)"},
-    {"--garbage", "", "fault: STAT? is answered with bytes that are not a reply"},
+    {"--garbage", "",
+     "fault: STAT? during an acquisition is answered with bytes that are\n    not a reply"},
     {"--crash-mid-data", "",
      "fault: the first DATA? block stops half-way and the server exits\n"
      "    (status 3), as a controller that loses power"},
+    {"--appended-text", "TEXT",
+     "append TEXT (printable ASCII) to every text reply, as real controllers\n"
+     "    append undocumented text to some"},
     {"--help", "", "print this help and exit"},
 };
 
@@ -73,11 +80,13 @@ std::string help_text() {
     std::string s =
         "usage: lidar-sim-licel --tcp HOST:PORT [options]\n"
         "\n"
-        "A Licel Ethernet controller with one transient recorder, on the Licel TCP/IP command\n"
-        "protocol (SELECT, CLEAR, SETMAXSHOTS, START, STOP, STAT?, TRTYPE?, DATA?), whose "
-        "profiles\n"
-        "come from the simulated digitizer (the project's signal model, reference scene) with the\n"
-        "fiber at a fixed stage position. Stops on SIGINT or SIGTERM. With the environment\n"
+        "A Licel Ethernet controller with transient recorders, on the Licel TCP/IP command\n"
+        "protocol as Licel's own client library uses it (*IDN?, CAP?, SELECT, RANGE, THRESHOLD,\n"
+        "DISC, SETMAXSHOTS, LIMIT, CLEAR, START, STOP, CONTINUE, the M... commands, STAT?,\n"
+        "TRTYPE?, DATA? including squared data, MPUSH on the push port HOST:PORT+1), whose\n"
+        "profiles come from the simulated digitizer (the project's signal model, reference\n"
+        "scene) with the fiber at a fixed stage position. Stops on SIGINT or SIGTERM. With the "
+        "environment\n"
         "variable LIDAR_SIM_LICEL_TRACE set, every command received is logged on stderr.\n"
         "\n"
         "options:\n";
@@ -154,7 +163,18 @@ Options parse_options(const std::vector<std::string_view>& args) {
         } else if (n == "--seed") {
             o.seed = whole(n, value, std::numeric_limits<std::uint64_t>::max());
         } else if (n == "--recorder") {
-            o.recorder = static_cast<unsigned>(whole(n, value, 15));
+            o.recorders.clear();
+            std::string_view rest = value;
+            for (;;) {
+                const auto comma = rest.find(',');
+                const unsigned r = static_cast<unsigned>(whole(n, rest.substr(0, comma), 15));
+                if (std::find(o.recorders.begin(), o.recorders.end(), r) != o.recorders.end())
+                    throw UsageError("--recorder: " + std::to_string(r) + " listed twice");
+                o.recorders.push_back(r);
+                if (comma == std::string_view::npos) break;
+                rest = rest.substr(comma + 1);
+            }
+            std::sort(o.recorders.begin(), o.recorders.end());
         } else if (n == "--channels") {
             if (value == "photon")
                 o.channels = Channels::photon;
@@ -180,6 +200,12 @@ Options parse_options(const std::vector<std::string_view>& args) {
             o.garbage = true;
         } else if (n == "--crash-mid-data") {
             o.crash_mid_data = true;
+        } else if (n == "--appended-text") {
+            for (const char c : value) {
+                if (c < 0x20 || c > 0x7E)
+                    throw UsageError("--appended-text: only printable ASCII is allowed");
+            }
+            o.appended_text = std::string(value);
         }
     }
     if (!o.help && !have_tcp) throw UsageError("--tcp: required option is missing");

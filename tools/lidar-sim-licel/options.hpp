@@ -27,13 +27,14 @@ struct Options {
     double fiber_z_um = 0.0;  // the fiber's fixed stage position
     double time_scale = 1.0;  // 1 real time, K faster, 0 as fast as possible
     std::uint64_t seed = 1;
-    unsigned recorder = 0;
+    std::vector<unsigned> recorders{0};  // installed transient recorders, ascending
     Channels channels = Channels::both;
     unsigned adc_bits = 12;
     unsigned pc_bits = 4;
     std::uint32_t delay_ms = 0;   // every reply this late
     bool garbage = false;         // STAT? answered with bytes that are not a reply
     bool crash_mid_data = false;  // the first DATA? block stops half-way and the process exits
+    std::string appended_text;    // appended to every text reply, as real controllers do
 };
 
 // args without the program name. Throws UsageError.

@@ -86,6 +86,9 @@ void LicelSettings::validate() const {
         reject("wavelength_nm", num(wavelength_nm), "in (100, 20000) nm");
     }
     if (memory != 'A' && memory != 'B') reject("memory", std::string(1, memory), "'A' or 'B'");
+    if (discriminator < -1 || discriminator > static_cast<int>(protocol::kMaxDiscriminator)) {
+        reject("discriminator", std::to_string(discriminator), "-1 (as set) or in [0, 63]");
+    }
     if (connect_timeout.count() <= 0) {
         reject("connect_timeout", std::to_string(connect_timeout.count()) + " ms", "> 0 ms");
     }
@@ -232,22 +235,33 @@ struct LicelDigitizer::Impl {
             disarm_deadline();
             co_return io_error(ec, "sending '" + name + "'", gen);
         }
+        // Choice: a reply ends at LF, with or without the CR before it (Licel's library also
+        // ends one at a lone CR, which cannot be told from a CR LF split across two
+        // segments without waiting; no controller is known to send one).
         const std::size_t n = co_await asio::async_read_until(
-            socket, asio::dynamic_buffer(rx, protocol::kMaxReplyBytes), protocol::kTerminator,
+            socket, asio::dynamic_buffer(rx, protocol::kMaxReplyBytes), '\n',
             asio::redirect_error(asio::use_awaitable, ec));
         disarm_deadline();
         if (ec) co_return io_error(ec, "reply to '" + name + "'", gen);
         if (!alive(gen)) co_return make_error(errc::cancelled, source + ": closed");
-        std::string reply = rx.substr(0, n - protocol::kTerminator.size());
+        std::size_t end = n - 1;
+        if (end > 0 && rx[end - 1] == '\r') --end;
+        std::string reply = rx.substr(0, end);
         rx.erase(0, n);
         co_return reply;
     }
 
     asio::awaitable<Status> command_executed(std::string command, std::uint64_t gen) {
+        co_return co_await command_replied(std::move(command), "executed", gen);
+    }
+
+    // A command whose reply must hold `phrase` (appended text is tolerated).
+    asio::awaitable<Status> command_replied(std::string command, std::string phrase,
+                                            std::uint64_t gen) {
         const std::string name = strip_terminator(command);
         auto reply = co_await transact(std::move(command), gen);
         if (!reply) co_return reply.error();
-        auto s = protocol::expect_executed(reply.value(), name);
+        auto s = protocol::expect_reply(reply.value(), name, phrase);
         if (!s) co_return make_error(s.error().code, source + ": " + s.error().message);
         co_return Status{};
     }
@@ -346,6 +360,15 @@ struct LicelDigitizer::Impl {
             !st) {
             co_return st;
         }
+        // The controller selects any number; STAT? tells whether a recorder is there.
+        auto present = co_await transact(protocol::status_command(), gen);
+        if (!present) co_return present.error();
+        if (auto st = protocol::parse_status(present.value()); !st) {
+            const auto code =
+                st.error().code == errc::protocol ? licel_errc::no_such_recorder : st.error().code;
+            co_return make_error(code, source + ": recorder " + std::to_string(settings.recorder) +
+                                           " is not installed: " + st.error().message);
+        }
         auto reply = co_await transact(protocol::trtype_command(), gen);
         if (!reply) co_return reply.error();
         auto parsed = protocol::parse_trtype(reply.value());
@@ -358,6 +381,26 @@ struct LicelDigitizer::Impl {
             co_return make_error(errc::not_supported,
                                  source + ": recorder has " + std::to_string(adc_bits) +
                                      "-bit ADC; the driver reads 12- and 16-bit recorders");
+        }
+        // The configuration is the truth: the input range and the discriminator are set.
+        const auto range = protocol::range_command(settings.input_range_mv);
+        if (auto st = co_await command_replied(
+                *range, protocol::range_reply_phrase(settings.input_range_mv), gen);
+            !st) {
+            co_return st;
+        }
+        if (settings.photon_counting && settings.discriminator >= 0) {
+            if (auto st = co_await command_replied(
+                    protocol::threshold_command(settings.threshold_high), "Damping", gen);
+                !st) {
+                co_return st;
+            }
+            if (auto st = co_await command_replied(
+                    protocol::discriminator_command(static_cast<unsigned>(settings.discriminator)),
+                    "set to", gen);
+                !st) {
+                co_return st;
+            }
         }
         std::lock_guard lock(mutex);
         type = LicelRecorderType{t.adc_bits, t.pc_bits, t.fifo_length, t.bin_width, t.id};

@@ -39,6 +39,8 @@ std::shared_ptr<const DigitizerDriverConfig> read(config::Section& l, const Read
     x.analog = l.flag("analog", x.analog);
     x.photon_counting = l.flag("photon_counting", x.photon_counting);
     x.memory = l.choice<char>("memory", x.memory, {{"A", 'A'}, {"B", 'B'}});
+    x.discriminator = l.integer_as<int>("discriminator", x.discriminator, -1, 63);
+    x.threshold_high = l.flag("threshold_high", x.threshold_high);
     x.connect_timeout = l.millis("connect_timeout_ms", x.connect_timeout, 1, 600'000);
     x.read_timeout = l.millis("read_timeout_ms", x.read_timeout, 1, 600'000);
     x.poll_period = l.millis("poll_ms", x.poll_period, 1, 60'000);

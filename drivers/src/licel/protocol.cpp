@@ -56,33 +56,95 @@ bool contains(std::string_view s, std::string_view what) {
 
 }  // namespace
 
+namespace {
+struct DatasetName {
+    Dataset dataset;
+    std::string_view name;
+};
+constexpr DatasetName kDatasetNames[] = {
+    {Dataset::photon, "PC"},          {Dataset::analog_lsw, "LSW"},
+    {Dataset::analog_msw, "MSW"},     {Dataset::high_word, "PHM"},
+    {Dataset::analog_sq_low, "A2L"},  {Dataset::analog_sq_mid, "A2M"},
+    {Dataset::analog_sq_high, "A2H"}, {Dataset::photon_sq_low, "P2L"},
+    {Dataset::photon_sq_high, "P2M"},
+};
+}  // namespace
+
 std::string_view dataset_name(Dataset d) noexcept {
-    switch (d) {
-        case Dataset::photon:
-            return "PHO";
-        case Dataset::analog_lsw:
-            return "LSW";
-        case Dataset::analog_msw:
-            return "MSW";
-        case Dataset::high_word:
-            return "PHM";
-    }
-    return "PHO";
+    for (const auto& n : kDatasetNames)
+        if (n.dataset == d) return n.name;
+    return "PC";
 }
 
 std::optional<Dataset> parse_dataset(std::string_view name) noexcept {
-    if (name == "PHO" || name == "PC") return Dataset::photon;
-    if (name == "LSW") return Dataset::analog_lsw;
-    if (name == "MSW") return Dataset::analog_msw;
-    if (name == "PHM") return Dataset::high_word;
+    if (name == "PHO") return Dataset::photon;
+    for (const auto& n : kDatasetNames)
+        if (n.name == name) return n.dataset;
     return std::nullopt;
 }
 
+bool valid_memory(char memory) noexcept {
+    return memory >= 'A' && memory <= 'D';
+}
+
+std::string idn_command() {
+    return line("*IDN?");
+}
+std::string capabilities_command() {
+    return line("CAP?");
+}
 std::string select_command(unsigned recorder) {
     return line("SELECT " + std::to_string(recorder));
 }
+std::string select_command(std::span<const unsigned> recorders) {
+    std::string s = "SELECT ";
+    for (std::size_t i = 0; i < recorders.size(); ++i) {
+        if (i > 0) s += ',';
+        s += std::to_string(recorders[i]);
+    }
+    return line(std::move(s));
+}
+std::string select_none_command() {
+    return line("SELECT -1");
+}
 std::string clear_command() {
     return line("CLEAR");
+}
+std::string continue_command() {
+    return line("CONTINUE");
+}
+std::string multi_clear_command() {
+    return line("MCLEAR");
+}
+std::string multi_start_command() {
+    return line("MSTART");
+}
+std::string multi_stop_command() {
+    return line("MSTOP");
+}
+std::string multi_continue_command() {
+    return line("MCONTINUE");
+}
+std::string slave_command() {
+    return line("SLAVE");
+}
+std::string shot_limit_command(bool limit_64k) {
+    return line(limit_64k ? "LIMIT 64K" : "LIMIT 4K");
+}
+std::optional<std::string> range_command(double input_range_mv) {
+    if (input_range_mv == 500.0) return line("RANGE 0");
+    if (input_range_mv == 100.0) return line("RANGE 1");
+    if (input_range_mv == 20.0) return line("RANGE 2");
+    return std::nullopt;
+}
+std::string range_reply_phrase(double input_range_mv) {
+    return "set to -" + std::to_string(static_cast<int>(input_range_mv)) + "mV";
+}
+std::string threshold_command(bool high_range) {
+    return line(high_range ? "THRESHOLD 1" : "THRESHOLD 0");
+}
+std::string discriminator_command(unsigned level) {
+    return line("DISC " + std::to_string(level));
 }
 std::string start_command() {
     return line("START");
@@ -116,17 +178,34 @@ Status check_reply_text(std::string_view reply) {
 }
 
 Status expect_executed(std::string_view reply, std::string_view command) {
+    return expect_reply(reply, command, "executed");
+}
+
+Status expect_reply(std::string_view reply, std::string_view command, std::string_view phrase) {
     if (auto s = check_reply_text(reply); !s) return s;
     const std::string context = "'" + std::string(command) + "' answered " + quoted(reply);
     if (contains(reply, "unknown command")) return make_error(licel_errc::unknown_command, context);
     if (contains(reply, "not supported")) return make_error(licel_errc::no_such_recorder, context);
-    if (contains(reply, "executed")) return {};
+    if (contains(reply, phrase)) return {};
     if (contains(reply, "failed") || contains(reply, "Illegal") ||
         contains(reply, "out of range")) {
         return make_error(licel_errc::command_failed, context);
     }
     if (reply.empty()) return make_error(errc::protocol, context);
-    return make_error(licel_errc::unexpected_reply, context);
+    return make_error(licel_errc::unexpected_reply,
+                      context + " (expected '" + std::string(phrase) + "')");
+}
+
+Result<std::vector<std::string>> parse_capabilities(std::string_view reply) {
+    if (auto s = expect_reply(reply, "CAP?", "CAP"); !s) return s.error();
+    const auto words = split_words(reply);
+    std::vector<std::string> out;
+    bool after = false;
+    for (const auto w : words) {
+        if (after) out.emplace_back(w);
+        if (w == "CAP") after = true;
+    }
+    return out;
 }
 
 Result<RecorderStatus> parse_status(std::string_view reply) {
@@ -312,6 +391,151 @@ void split_photon(std::span<const std::uint32_t> counts, bool use_high_word,
                 counts[i] > 0x7FFFu ? std::uint16_t{0xFFFF} : static_cast<std::uint16_t>(counts[i]);
         }
     }
+}
+
+std::string mpush_command(const PushRequest& request) {
+    std::string s = "MPUSH " + std::to_string(request.shots);
+    for (const auto& d : request.datasets) {
+        s += ' ';
+        s += std::to_string(d.recorder);
+        s += ' ';
+        s += std::to_string(d.words);
+        s += ' ';
+        s += dataset_name(d.dataset);
+        s += ' ';
+        s += d.memory;
+    }
+    return line(std::move(s));
+}
+
+Result<PushRequest> parse_mpush_command(std::string_view text) {
+    const auto w = split_words(text);
+    const auto bad = [&](std::string what) {
+        return make_error(errc::protocol, "MPUSH: " + what + " in " + quoted(text));
+    };
+    if (w.empty() || w[0] != "MPUSH") return bad("not an MPUSH command");
+    PushRequest r;
+    if (w.size() < 2 || !parse_unsigned(w[1], r.shots) || r.shots < kMinShots ||
+        r.shots > kMaxShots) {
+        return bad("the shots are not a number in [" + std::to_string(kMinShots) + ", " +
+                   std::to_string(kMaxShots) + "]");
+    }
+    if ((w.size() - 2) % 4 != 0 || w.size() == 2)
+        return bad("the datasets are not groups of <device> <words> <dataset> <memory>");
+    if ((w.size() - 2) / 4 > kMaxPushDatasets)
+        return bad("more than " + std::to_string(kMaxPushDatasets) + " datasets");
+    for (std::size_t i = 2; i < w.size(); i += 4) {
+        PushDataset d;
+        const auto dataset = parse_dataset(w[i + 2]);
+        if (!parse_unsigned(w[i], d.recorder) || d.recorder > 15)
+            return bad("device '" + std::string(w[i]) + "' is not 0..15");
+        if (!parse_unsigned(w[i + 1], d.words) || d.words < 2 || d.words > kMaxBins)
+            return bad("words '" + std::string(w[i + 1]) + "' are not 2.." +
+                       std::to_string(kMaxBins));
+        if (!dataset) return bad("dataset '" + std::string(w[i + 2]) + "' is unknown");
+        if (w[i + 3].size() != 1 || !valid_memory(w[i + 3][0]))
+            return bad("memory '" + std::string(w[i + 3]) + "' is not A..D");
+        d.dataset = *dataset;
+        d.memory = w[i + 3][0];
+        r.datasets.push_back(d);
+    }
+    return r;
+}
+
+std::size_t push_frame_bytes(std::span<const PushDataset> layout) noexcept {
+    std::size_t n = 6;
+    for (const auto& d : layout) n += 2 + 2 * static_cast<std::size_t>(d.words);
+    return n;
+}
+
+std::uint32_t push_shots(std::uint16_t shot_word) noexcept {
+    return shot_word >= 2 ? shot_word - 2u : 0u;
+}
+
+std::uint16_t push_shot_word(std::uint32_t shots) noexcept {
+    return static_cast<std::uint16_t>(std::min<std::uint32_t>(shots + 2u, 0xFFFFu));
+}
+
+void append_push_frame(const PushFrame& frame, std::vector<std::uint8_t>& out) {
+    out.push_back(0xFF);
+    out.push_back(0xFF);
+    for (int b = 0; b < 4; ++b)
+        out.push_back(static_cast<std::uint8_t>((frame.timestamp_ms >> (8 * b)) & 0xFFu));
+    for (std::size_t i = 0; i < frame.blocks.size(); ++i) {
+        const std::uint16_t shots = i < frame.shot_words.size() ? frame.shot_words[i] : 0;
+        out.push_back(static_cast<std::uint8_t>(shots & 0xFFu));
+        out.push_back(static_cast<std::uint8_t>(shots >> 8));
+        append_words(frame.blocks[i], out);
+    }
+}
+
+Result<PushFrame> parse_push_frame(std::span<const std::uint8_t> bytes,
+                                   std::span<const PushDataset> layout) {
+    const std::size_t expected = push_frame_bytes(layout);
+    if (bytes.size() != expected) {
+        return make_error(errc::protocol, "push frame of " + std::to_string(bytes.size()) +
+                                              " bytes where the MPUSH layout gives " +
+                                              std::to_string(expected));
+    }
+    if (bytes[0] != 0xFF || bytes[1] != 0xFF) {
+        return make_error(errc::protocol, "push frame: offset 0: no 0xFF 0xFF delimiter");
+    }
+    const auto word = [&](std::size_t at) {
+        return static_cast<std::uint16_t>(bytes[at] | (bytes[at + 1] << 8));
+    };
+    PushFrame f;
+    f.timestamp_ms =
+        static_cast<std::uint32_t>(bytes[2]) | (static_cast<std::uint32_t>(bytes[3]) << 8) |
+        (static_cast<std::uint32_t>(bytes[4]) << 16) | (static_cast<std::uint32_t>(bytes[5]) << 24);
+    std::size_t at = 6;
+    for (const auto& d : layout) {
+        f.shot_words.push_back(word(at));
+        at += 2;
+        std::vector<std::uint16_t> block(d.words);
+        for (std::size_t i = 0; i < block.size(); ++i, at += 2) block[i] = word(at);
+        f.blocks.push_back(std::move(block));
+    }
+    return f;
+}
+
+Result<std::vector<std::uint64_t>> combine_squared(
+    std::span<const std::vector<std::uint16_t>> words_low_first) {
+    std::vector<std::uint64_t> out;
+    if (words_low_first.empty()) return out;
+    const std::size_t n = words_low_first[0].size();
+    for (const auto& w : words_low_first) {
+        if (w.size() != n) {
+            return make_error(errc::protocol,
+                              "squared data blocks differ in length: " + std::to_string(n) +
+                                  " and " + std::to_string(w.size()));
+        }
+    }
+    out.assign(n, 0);
+    for (std::size_t part = 0; part < words_low_first.size() && part < 4; ++part) {
+        for (std::size_t i = 0; i < n; ++i)
+            out[i] |= static_cast<std::uint64_t>(words_low_first[part][i]) << (16 * part);
+    }
+    return out;
+}
+
+void split_squared(std::span<const std::uint64_t> squares, unsigned parts,
+                   std::vector<std::vector<std::uint16_t>>& out) {
+    parts = std::clamp(parts, 1u, 4u);
+    const std::uint64_t top = parts == 4 ? ~0ull : (1ull << (16 * parts)) - 1;
+    out.assign(parts, std::vector<std::uint16_t>(squares.size(), 0));
+    for (std::size_t i = 0; i < squares.size(); ++i) {
+        const std::uint64_t v = std::min(squares[i], top);
+        for (unsigned p = 0; p < parts; ++p)
+            out[p][i] = static_cast<std::uint16_t>((v >> (16 * p)) & 0xFFFFu);
+    }
+}
+
+double standard_error(double sum, double sum_of_squares, std::uint32_t shots) noexcept {
+    if (shots < 2) return 0.0;
+    const double n = static_cast<double>(shots);
+    const double var = (sum_of_squares - sum * sum / n) / (n - 1.0);
+    if (!(var > 0.0)) return 0.0;
+    return std::sqrt(var / n);
 }
 
 double analog_mv(std::uint64_t sum, std::uint32_t shots, double input_range_mv,

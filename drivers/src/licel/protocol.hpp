@@ -13,9 +13,10 @@
 // the remaining choices are marked "Choice:".
 //
 // Framing (sec. 9.1): commands are ASCII lines terminated by CR LF, sent to the command
-// port (default 2055). Every command except DATA? is answered by one short ASCII line
-// terminated by CR LF ("START executed", "CLEAR Memory executed", "Shots 1234 Armed", ...).
-// DATA? is answered by exactly 2 * n bytes of binary data and nothing else (no CR LF).
+// port (default 2055); Licel's library ends a reply line at CR LF, LF or CR alike. Every command
+// except DATA? is answered by one short ASCII line terminated by CR LF ("START executed", "CLEAR
+// Memory executed", "Shots 1234 Armed", ...). DATA? is answered by exactly 2 * n bytes of binary
+// data and nothing else (no CR LF).
 //
 // Data words (subsec. 5.2): 16-bit unsigned words, least significant byte first (the
 // controller's native order; Licel's clients read them as host-order uint16 on x86).
@@ -58,34 +59,126 @@ inline constexpr std::uint32_t kMaxShots = 65534;
 inline constexpr std::uint32_t kMaxBins = 32768;
 
 enum class Dataset : std::uint8_t {
-    photon,      // "PHO" (Licel's newer clients spell it "PC"; the server accepts both)
+    photon,      // "PC" (Licel's current Python library; its C library and older manuals
+                 // spell it "PHO": the server accepts both)
     analog_lsw,  // "LSW"
     analog_msw,  // "MSW"
     high_word,   // "PHM": photon bits 16..23, analog bit 31 (16-bit recorders)
+    // Squared data (recorders with HWCAP bit 0x20): per bin, the sum over the shots of the
+    // square of each shot's value, for the standard error of the mean.
+    analog_sq_low,   // "A2L": bits 0..15
+    analog_sq_mid,   // "A2M": bits 16..31
+    analog_sq_high,  // "A2H": bits 32..47
+    photon_sq_low,   // "P2L": bits 0..15
+    photon_sq_high,  // "P2M": bits 16..31
 };
 [[nodiscard]] std::string_view dataset_name(Dataset d) noexcept;
 [[nodiscard]] std::optional<Dataset> parse_dataset(std::string_view name) noexcept;
+// Memories A and B are the recorder's two acquisition memories; C and D exist on recorders
+// with the extra shot counters (HWCAP 0x02, 0x04). 'A'..'D'.
+[[nodiscard]] bool valid_memory(char memory) noexcept;
 
 // --- Commands (each with its CR LF) -------------------------------------------------
+// Identification ("*IDN?": free text with at least one space) and the controller's
+// capabilities ("CAP?": "CAP" and a list of installed module kinds, "TR" for transient
+// recorders; Licel's library checks for "CAP" only).
+[[nodiscard]] std::string idn_command();
+[[nodiscard]] std::string capabilities_command();
+// SELECT <n>, SELECT a,b,c (several recorders for the M... commands and MPUSH), SELECT -1
+// (none). The controller answers "executed" for any number 0..15, installed or not: STAT?
+// afterwards tells (Licel's library lists the recorders that way).
 [[nodiscard]] std::string select_command(unsigned recorder);
+[[nodiscard]] std::string select_command(std::span<const unsigned> recorders);
+[[nodiscard]] std::string select_none_command();
 [[nodiscard]] std::string clear_command();
 [[nodiscard]] std::string start_command();
 [[nodiscard]] std::string stop_command();
+// CONTINUE: acquire further shots on top of the memory's sums (START clears them first).
+[[nodiscard]] std::string continue_command();
+// The same for every selected recorder.
+[[nodiscard]] std::string multi_clear_command();
+[[nodiscard]] std::string multi_start_command();
+[[nodiscard]] std::string multi_stop_command();
+[[nodiscard]] std::string multi_continue_command();
+// SLAVE: back to the controller's idle (slave) mode; ends push mode.
+[[nodiscard]] std::string slave_command();
 [[nodiscard]] std::string status_command();
 [[nodiscard]] std::string trtype_command();
 [[nodiscard]] std::string set_max_shots_command(std::uint32_t shots);
-// DATA? <device> <words> <PHO|LSW|MSW|PHM> <A|B>
+// LIMIT 4K / LIMIT 64K: the older recorders' shot limit (newer ones take SETMAXSHOTS).
+[[nodiscard]] std::string shot_limit_command(bool limit_64k);
+// The analog input ranges of Licel recorders: RANGE 0 (-500 mV), 1 (-100 mV), 2 (-20 mV).
+// nullopt for any other range.
+[[nodiscard]] std::optional<std::string> range_command(double input_range_mv);
+// THRESHOLD 1 / 0: the discriminator's high (damped) or low threshold range.
+[[nodiscard]] std::string threshold_command(bool high_range);
+// DISC <level>, level 0..63 (the discriminator's 6-bit setting).
+inline constexpr unsigned kMaxDiscriminator = 63;
+[[nodiscard]] std::string discriminator_command(unsigned level);
+// DATA? <device> <words> <PC|LSW|MSW|PHM|A2L|A2M|A2H|P2L|P2M> <A|B|C|D>
 [[nodiscard]] std::string data_command(unsigned recorder, std::uint32_t words, Dataset dataset,
                                        char memory);
+
+// --- Push mode ------------------------------------------------------------------------
+// "MPUSH <shots> <dev> <words> <dataset> <memory> [<dev> <words> <dataset> <memory>]...":
+// the controller acquires <shots> shots over and over on the recorders named, and after
+// each acquisition sends one frame with every dataset listed, in that order, on the push
+// port (the command port + 1), until SLAVE. Licel's library pads the device number to two
+// characters, so fields are separated by runs of spaces. Each dataset carries `words`
+// words, the first of which is not valid (as in DATA?).
+inline constexpr std::uint16_t kPushPortOffset = 1;
+// Choice: at most 32 datasets per MPUSH (4 memories x 2 channels x 4 recorders).
+inline constexpr std::size_t kMaxPushDatasets = 32;
+struct PushDataset {
+    unsigned recorder = 0;
+    std::uint32_t words = 0;
+    Dataset dataset = Dataset::photon;
+    char memory = 'A';
+    friend bool operator==(const PushDataset&, const PushDataset&) = default;
+};
+struct PushRequest {
+    std::uint32_t shots = 0;
+    std::vector<PushDataset> datasets;
+};
+[[nodiscard]] std::string mpush_command(const PushRequest& request);
+// Server side: the request, or errc::protocol naming what is wrong.
+[[nodiscard]] Result<PushRequest> parse_mpush_command(std::string_view line);
+// One frame: 0xFF 0xFF, a 32-bit timestamp (milliseconds, little-endian; Licel's library
+// reads it big-endian from ColdFire-based controllers, whose *IDN? names them), then per
+// dataset a 16-bit shot word and its `words` data words, all little-endian. Choice: the
+// shot word is the shots acquired plus 2 (Licel's library writes the word minus 2 into its
+// files: the recorder's two clearing cycles); push_shots() undoes it.
+struct PushFrame {
+    std::uint32_t timestamp_ms = 0;
+    std::vector<std::uint16_t> shot_words;
+    std::vector<std::vector<std::uint16_t>> blocks;
+};
+[[nodiscard]] std::size_t push_frame_bytes(std::span<const PushDataset> layout) noexcept;
+[[nodiscard]] std::uint32_t push_shots(std::uint16_t shot_word) noexcept;
+[[nodiscard]] std::uint16_t push_shot_word(std::uint32_t shots) noexcept;
+void append_push_frame(const PushFrame& frame, std::vector<std::uint8_t>& out);
+// `bytes` must be exactly push_frame_bytes(layout) long and start with 0xFF 0xFF; else
+// errc::protocol naming the offset.
+[[nodiscard]] Result<PushFrame> parse_push_frame(std::span<const std::uint8_t> bytes,
+                                                 std::span<const PushDataset> layout);
 
 // --- Replies --------------------------------------------------------------------------
 // A reply line without its CR LF: printable ASCII only, else errc::protocol.
 [[nodiscard]] Status check_reply_text(std::string_view line);
-// Replies to SELECT, CLEAR, START, STOP, SETMAXSHOTS: ok when the line says "executed";
-// licel_errc::unknown_command / no_such_recorder / command_failed for the controller's
-// refusals; errc::protocol for text that is not a reply at all. `command` (without CR LF)
-// names the request in the message.
+// Replies to SELECT, CLEAR, START, STOP, CONTINUE, SETMAXSHOTS, LIMIT, SLAVE, MPUSH and
+// the M... commands: ok when the line says "executed" anywhere (real controllers append
+// undocumented text to some replies); licel_errc::unknown_command / no_such_recorder /
+// command_failed for the controller's refusals; errc::protocol for text that is not a
+// reply at all. `command` (without CR LF) names the request in the message.
 [[nodiscard]] Status expect_executed(std::string_view reply, std::string_view command);
+// The same test with another phrase: RANGE answers "... set to -100mV", THRESHOLD "...
+// Damping ...", DISC "... set to ...", *IDN? any text with a space, CAP? "CAP ...".
+[[nodiscard]] Status expect_reply(std::string_view reply, std::string_view command,
+                                  std::string_view phrase);
+// The phrase RANGE's reply must hold for a range: "set to -100mV".
+[[nodiscard]] std::string range_reply_phrase(double input_range_mv);
+// CAP?: the words after "CAP" ("TR", "PMT", "APD", ...).
+[[nodiscard]] Result<std::vector<std::string>> parse_capabilities(std::string_view reply);
 
 // STAT?: "Shots <n>[ Armed][ MemB]". Armed: the recorder is still acquiring.
 struct RecorderStatus {
@@ -141,6 +234,21 @@ struct AnalogSums {
 void split_analog(std::span<const std::uint64_t> sums, std::span<const std::uint8_t> clipped,
                   unsigned adc_bits, std::vector<std::uint16_t>& lsw,
                   std::vector<std::uint16_t>& msw, std::vector<std::uint16_t>& phm);
+
+// Squared data: analog A2L + (A2M << 16) + (A2H << 32); photon P2L + (P2M << 16) (Choice:
+// the words are combined by their names, low word first; Licel's Python reader swaps the
+// two photon words). `words_low_first` holds the blocks, lowest first, all of one length;
+// errc::protocol when they differ.
+[[nodiscard]] Result<std::vector<std::uint64_t>> combine_squared(
+    std::span<const std::vector<std::uint16_t>> words_low_first);
+// The inverse: `parts` blocks (3 analog, 2 photon), each value saturating at 2^(16 parts)-1.
+void split_squared(std::span<const std::uint64_t> squares, unsigned parts,
+                   std::vector<std::vector<std::uint16_t>>& out);
+// The standard error of the per-shot mean from the sum and the sum of squares over `shots`
+// shots, in the units of the values: sqrt((sq - sum^2 / n) / (n (n - 1))); 0 for n < 2 or a
+// negative variance (rounding in the recorder).
+[[nodiscard]] double standard_error(double sum, double sum_of_squares,
+                                    std::uint32_t shots) noexcept;
 
 // Photon count sums; `phm` empty unless photon_needs_high_word().
 [[nodiscard]] Result<std::vector<std::uint32_t>> combine_photon(std::span<const std::uint16_t> pho,

@@ -216,6 +216,37 @@ TEST(LicelDigitizer, UnknownRecorderIsTheControllersRefusal) {
     EXPECT_EQ(&st.error().code.category(), &licel_category());
 }
 
+// A controller with two recorders whose replies carry appended text: the driver reads the
+// second one, sets its input range and discriminator at open(), and its profile is the
+// simulator's for that recorder (its seed), scaled with the range it set.
+TEST(LicelDigitizer, SetsRangeAndDiscriminatorOnTheRecorderItReadsDespiteAppendedText) {
+    ServerProcess server({"--time-scale", "0", "--s0-um", "1000", "--fiber-z-um", "2500", "--seed",
+                          "7", "--recorder", "0,3", "--appended-text", "dbg=1 [7]"});
+    LicelSettings s = settings_for(server.port());
+    s.recorder = 3;
+    s.input_range_mv = 100.0;
+    s.discriminator = 8;
+    s.threshold_high = true;
+    LicelDigitizer d(s, run_inline());
+    ASSERT_TRUE(open_sync(d).ok());
+    ASSERT_TRUE(d.recorder_type().has_value());
+    EXPECT_EQ(d.recorder_type()->id, "3");
+    auto f = acquire_async(d, 4000);
+    auto r = wait(f);
+    ASSERT_TRUE(r.ok()) << r.error().describe();
+    EXPECT_EQ(r.value().source, "licel 127.0.0.1:" + std::to_string(server.port()) + " TR3");
+    // The second recorder's profiles use the seed 1000000 above the first one's.
+    expect_matches_simulator(r.value(), simulator_profile(1000.0, 2500.0, 7 + 1'000'000, 4000, 12));
+    // A recorder that is not installed, on the same controller, is refused at open().
+    s.recorder = 5;
+    LicelDigitizer absent(s, run_inline());
+    const Status st = open_sync(absent);
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().code, licel_errc::no_such_recorder) << st.error().describe();
+    EXPECT_NE(st.error().message.find("recorder 5 is not installed"), std::string::npos)
+        << st.error().message;
+}
+
 TEST(LicelDigitizer, CancelEndsTheAcquisitionAndTheDriverStaysUsable) {
     ServerProcess server({"--time-scale", "1"});
     LicelDigitizer d(settings_for(server.port()), run_inline());
@@ -301,6 +332,9 @@ TEST(LicelDigitizer, SettingsAreValidatedByName) {
     s = good;
     s.input_range_mv = 50.0;
     EXPECT_NE(message_of(s).find("licel.input_range_mv"), std::string::npos);
+    s = good;
+    s.discriminator = 64;
+    EXPECT_NE(message_of(s).find("licel.discriminator"), std::string::npos);
     s = good;
     s.adc_bits = 14;
     EXPECT_NE(message_of(s).find("licel.adc_bits"), std::string::npos);

@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdint>
+#include <span>
+#include <string>
 #include <vector>
 
 namespace lidar::drivers::licel::protocol {
@@ -18,7 +21,8 @@ TEST(LicelProtocol, CommandsAreCrLfTerminatedAscii) {
     EXPECT_EQ(status_command(), "STAT?\r\n");
     EXPECT_EQ(trtype_command(), "TRTYPE?\r\n");
     EXPECT_EQ(set_max_shots_command(4000), "SETMAXSHOTS 4000\r\n");
-    EXPECT_EQ(data_command(0, 4097, Dataset::photon, 'A'), "DATA? 0 4097 PHO A\r\n");
+    EXPECT_EQ(data_command(0, 4097, Dataset::photon, 'A'), "DATA? 0 4097 PC A\r\n");
+    EXPECT_EQ(parse_dataset("PHO"), Dataset::photon);
     EXPECT_EQ(data_command(2, 17, Dataset::analog_msw, 'B'), "DATA? 2 17 MSW B\r\n");
     EXPECT_EQ(parse_dataset("PC"), Dataset::photon);
     EXPECT_EQ(parse_dataset("PHM"), Dataset::high_word);
@@ -183,6 +187,112 @@ TEST(LicelProtocol, ConversionsOfTheProgrammingManual) {
     EXPECT_DOUBLE_EQ(analog_mv(100, 0, 500.0, 12), 100.0 * 500.0 / 4096.0);  // 0 shots as 1
     // 150 counts in 10 shots in 7.5-m bins (50 ns): 15 counts per 50 ns = 300 MHz.
     EXPECT_DOUBLE_EQ(photon_rate_mhz(150.0, 10, 7.5), 300.0);
+}
+
+TEST(LicelProtocol, TheLibrarysCommandSet) {
+    EXPECT_EQ(idn_command(), "*IDN?\r\n");
+    EXPECT_EQ(capabilities_command(), "CAP?\r\n");
+    EXPECT_EQ(select_none_command(), "SELECT -1\r\n");
+    const unsigned list[] = {0, 3, 12};
+    EXPECT_EQ(select_command(std::span<const unsigned>(list)), "SELECT 0,3,12\r\n");
+    EXPECT_EQ(continue_command(), "CONTINUE\r\n");
+    EXPECT_EQ(multi_start_command(), "MSTART\r\n");
+    EXPECT_EQ(multi_stop_command(), "MSTOP\r\n");
+    EXPECT_EQ(multi_clear_command(), "MCLEAR\r\n");
+    EXPECT_EQ(multi_continue_command(), "MCONTINUE\r\n");
+    EXPECT_EQ(slave_command(), "SLAVE\r\n");
+    EXPECT_EQ(shot_limit_command(true), "LIMIT 64K\r\n");
+    EXPECT_EQ(shot_limit_command(false), "LIMIT 4K\r\n");
+    EXPECT_EQ(range_command(500.0), "RANGE 0\r\n");
+    EXPECT_EQ(range_command(100.0), "RANGE 1\r\n");
+    EXPECT_EQ(range_command(20.0), "RANGE 2\r\n");
+    EXPECT_FALSE(range_command(50.0).has_value());
+    EXPECT_EQ(range_reply_phrase(100.0), "set to -100mV");
+    EXPECT_EQ(threshold_command(true), "THRESHOLD 1\r\n");
+    EXPECT_EQ(discriminator_command(8), "DISC 8\r\n");
+    EXPECT_EQ(data_command(1, 4001, Dataset::analog_sq_high, 'D'), "DATA? 1 4001 A2H D\r\n");
+    for (const char* name : {"PC", "LSW", "MSW", "PHM", "A2L", "A2M", "A2H", "P2L", "P2M"}) {
+        const auto d = parse_dataset(name);
+        ASSERT_TRUE(d.has_value()) << name;
+        EXPECT_EQ(dataset_name(*d), name);
+    }
+    EXPECT_TRUE(valid_memory('C'));
+    EXPECT_FALSE(valid_memory('E'));
+}
+
+TEST(LicelProtocol, AppendedTextIsToleratedAndRefusalsAreNamed) {
+    EXPECT_TRUE(expect_executed("START executed dbg 0x3 t=12", "START").ok());
+    EXPECT_TRUE(expect_reply("RANGE set to -100mV  [ch1]", "RANGE 1", "set to -100mV").ok());
+    const auto wrong = expect_reply("RANGE set to -500mV", "RANGE 1", "set to -100mV");
+    ASSERT_FALSE(wrong.ok());
+    EXPECT_EQ(wrong.error().code, licel_errc::unexpected_reply);
+    EXPECT_NE(wrong.error().message.find("expected 'set to -100mV'"), std::string::npos);
+    EXPECT_EQ(expect_reply("DISC failed: level out of range", "DISC 99", "set to").error().code,
+              licel_errc::command_failed);
+    const auto st = parse_status("Shots 4094 Armed dbg=7");
+    ASSERT_TRUE(st.ok());
+    EXPECT_EQ(st.value().shots, 4094U);
+    EXPECT_TRUE(st.value().armed);
+    const auto caps = parse_capabilities("CAP TR PMT APD");
+    ASSERT_TRUE(caps.ok());
+    EXPECT_EQ(caps.value(), (std::vector<std::string>{"TR", "PMT", "APD"}));
+    EXPECT_FALSE(parse_capabilities("IDN TR").ok());
+}
+
+TEST(LicelProtocol, PushCommandAndFrames) {
+    // As Licel's library writes it (device padded to two characters) and as this driver does.
+    const auto r = parse_mpush_command("MPUSH 150  0 16000 LSW A  0 16000 MSW A  3 8000 PC B");
+    ASSERT_TRUE(r.ok()) << r.error().describe();
+    EXPECT_EQ(r.value().shots, 150U);
+    ASSERT_EQ(r.value().datasets.size(), 3U);
+    EXPECT_EQ(r.value().datasets[2], (PushDataset{3, 8000, Dataset::photon, 'B'}));
+    EXPECT_EQ(mpush_command(r.value()), "MPUSH 150 0 16000 LSW A 0 16000 MSW A 3 8000 PC B\r\n");
+    const auto again = parse_mpush_command(mpush_command(r.value()).substr(0, 47));
+    EXPECT_FALSE(again.ok());  // a cut group
+    for (const char* bad : {"MPUSH", "MPUSH 1 0 10 PC A", "MPUSH 100 16 10 PC A",
+                            "MPUSH 100 0 1 PC A", "MPUSH 100 0 10 PC E", "MPUSH 100 0 10 XY A",
+                            "MPUSH 70000 0 10 PC A", "MPUSH x 0 10 PC A"}) {
+        EXPECT_FALSE(parse_mpush_command(bad).ok()) << bad;
+    }
+    const std::vector<PushDataset> layout{{0, 3, Dataset::analog_lsw, 'A'},
+                                          {0, 2, Dataset::photon, 'A'}};
+    PushFrame f;
+    f.timestamp_ms = 0x01020304;
+    f.shot_words = {push_shot_word(150), push_shot_word(150)};
+    f.blocks = {{0, 0x1234, 0xFFFF}, {0, 7}};
+    std::vector<std::uint8_t> bytes;
+    append_push_frame(f, bytes);
+    ASSERT_EQ(bytes.size(), push_frame_bytes(layout));
+    EXPECT_EQ(bytes, (std::vector<std::uint8_t>{0xFF, 0xFF, 0x04, 0x03, 0x02, 0x01, 152, 0, 0, 0,
+                                                0x34, 0x12, 0xFF, 0xFF, 152,  0,    0,   0, 7, 0}));
+    const auto back = parse_push_frame(bytes, layout);
+    ASSERT_TRUE(back.ok());
+    EXPECT_EQ(back.value().timestamp_ms, f.timestamp_ms);
+    EXPECT_EQ(back.value().blocks, f.blocks);
+    EXPECT_EQ(push_shots(back.value().shot_words[0]), 150U);
+    bytes[0] = 0xFE;
+    EXPECT_FALSE(parse_push_frame(bytes, layout).ok());
+    bytes[0] = 0xFF;
+    bytes.pop_back();
+    EXPECT_FALSE(parse_push_frame(bytes, layout).ok());
+}
+
+TEST(LicelProtocol, SquaredDataAndTheStandardError) {
+    const std::vector<std::uint64_t> squares{
+        0, 1, 0xFFFF, 0x1'0000, 0xABCD'1234'5678ull, 0xFFFF'FFFF'FFFFull, 0x1'0000'0000'0000ull};
+    std::vector<std::vector<std::uint16_t>> parts;
+    split_squared(squares, 3, parts);
+    ASSERT_EQ(parts.size(), 3U);
+    const auto back = combine_squared(parts);
+    ASSERT_TRUE(back.ok());
+    for (std::size_t i = 0; i + 1 < squares.size(); ++i) EXPECT_EQ(back.value()[i], squares[i]);
+    EXPECT_EQ(back.value().back(), 0xFFFF'FFFF'FFFFull);  // saturates at 48 bits
+    parts[1].pop_back();
+    EXPECT_FALSE(combine_squared(parts).ok());
+    // Shots of 1, 2, 3: mean 2, sample variance 1, standard error sqrt(1/3).
+    EXPECT_NEAR(standard_error(6.0, 14.0, 3), std::sqrt(1.0 / 3.0), 1e-15);
+    EXPECT_EQ(standard_error(6.0, 14.0, 1), 0.0);
+    EXPECT_EQ(standard_error(6.0, 11.0, 3), 0.0);  // below sum^2 / n: rounding, not a variance
 }
 
 }  // namespace

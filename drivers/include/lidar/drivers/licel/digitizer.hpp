@@ -3,8 +3,11 @@
 // TCP/IP command protocol (Licel "Ethernet Controller - Programming manual", sec. 9.1;
 // the wire format is documented in drivers/src/licel/protocol.hpp).
 //
-// open(): connect (connect_timeout), "SELECT <recorder>", "TRTYPE?" (ADC and counter bit
-// widths, unless adc_bits is set). acquire(shots): SELECT, SETMAXSHOTS <shots> (the
+// open(): connect (connect_timeout), "SELECT <recorder>", "STAT?" (the controller selects
+// any number; a recorder that is not installed does not answer with its shots), "TRTYPE?"
+// (ADC and counter bit widths, unless adc_bits is set), "RANGE" (the input range), and
+// "THRESHOLD" and "DISC" when a discriminator level is configured. Replies may carry
+// appended text, and end at LF with or without CR. acquire(shots): SELECT, SETMAXSHOTS <shots> (the
 // recorder leaves its armed state by itself after that many shots), CLEAR, START, then
 // "STAT?" every poll_period until the recorder is no longer armed and has the shots, STOP,
 // a last STAT? for the shot count, then one DATA? block per data set (LSW and MSW for the
@@ -37,7 +40,7 @@ struct LicelSettings {
     std::uint16_t port = 2055;       // command port (the documented default)
     unsigned recorder = 0;           // transient recorder number on the controller's bus, 0..15
     std::uint32_t bins = 4096;       // range bins to read, 1 .. 32767
-    double input_range_mv = 500.0;   // analog full scale as set on the recorder: 500, 100 or 20 mV
+    double input_range_mv = 500.0;   // analog full scale, set at open(): 500, 100 or 20 mV
     unsigned adc_bits = 0;           // 12 or 16; 0: as the recorder reports (TRTYPE?)
     bool analog = true;              // read the analog channel (LSW/MSW)
     bool photon_counting = true;     // read the photon-counting channel (PHO)
@@ -45,6 +48,10 @@ struct LicelSettings {
     double first_bin_range_m = 0.0;  // range of bin 0's leading edge (trigger delay), >= 0
     double wavelength_nm = 532.0;    // of this channel, (100, 20000) nm; reported only
     char memory = 'A';               // 'A' or 'B'
+    // The photon-counting discriminator, set at open() when >= 0: level 0..63 in the low
+    // or the high (damped) threshold range; -1 leaves the recorder as it is set.
+    int discriminator = -1;
+    bool threshold_high = false;
     std::chrono::milliseconds connect_timeout{3000};  // > 0
     std::chrono::milliseconds read_timeout{2000};     // each reply and data block, > 0
     std::chrono::milliseconds poll_period{50};        // STAT? interval while armed, > 0
