@@ -6,11 +6,15 @@
 
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <future>
 #include <lidar/drivers/licel/digitizer.hpp>
 #include <lidar/drivers/sim/digitizer.hpp>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <thread>
+#include <vector>
 
 #include "licel/server_process.hpp"
 #include "support/completion.hpp"
@@ -245,6 +249,117 @@ TEST(LicelDigitizer, SetsRangeAndDiscriminatorOnTheRecorderItReadsDespiteAppende
     EXPECT_EQ(st.error().code, licel_errc::no_such_recorder) << st.error().describe();
     EXPECT_NE(st.error().message.find("recorder 5 is not installed"), std::string::npos)
         << st.error().message;
+}
+
+// Collects what push mode delivers: profiles, then the one error that ends it.
+class PushFrames {
+  public:
+    Digitizer::ProfileHandler handler() {
+        return [this](Result<AcquiredProfile> r) {
+            std::lock_guard lock(m_);
+            if (r.ok())
+                frames_.push_back(std::move(r).value());
+            else
+                end_ = r.error();
+            cv_.notify_all();
+        };
+    }
+    bool wait_frames(std::size_t n) {
+        std::unique_lock lock(m_);
+        return cv_.wait_for(lock, kNoHang, [&] { return frames_.size() >= n || end_; }) &&
+               frames_.size() >= n;
+    }
+    std::optional<Error> wait_end() {
+        std::unique_lock lock(m_);
+        cv_.wait_for(lock, kNoHang, [&] { return end_.has_value(); });
+        return end_;
+    }
+    std::vector<AcquiredProfile> frames() {
+        std::lock_guard lock(m_);
+        return frames_;
+    }
+
+  private:
+    std::mutex m_;
+    std::condition_variable cv_;
+    std::vector<AcquiredProfile> frames_;
+    std::optional<Error> end_;
+};
+
+TEST(LicelDigitizer, PushModeDeliversEveryAcquisitionUntilStopped) {
+    // Paced (not as fast as possible), so that the reader never falls 16 frames behind,
+    // which the simulator answers by dropping the push connection.
+    ServerProcess server(
+        {"--time-scale", "20", "--s0-um", "1000", "--fiber-z-um", "2500", "--seed", "11"});
+    LicelDigitizer d(settings_for(server.port()), run_inline());
+    ASSERT_TRUE(open_sync(d).ok());
+    PushFrames got;
+    d.start_push(500, 5s, got.handler());
+    ASSERT_TRUE(got.wait_frames(3));
+    // While pushing, the link is taken.
+    auto busy = [&] {
+        auto f = acquire_async(d, 100);
+        return wait(f);
+    }();
+    ASSERT_FALSE(busy.ok());
+    EXPECT_EQ(busy.error().code, errc::busy);
+    d.stop_push();
+    const auto end = got.wait_end();
+    ASSERT_TRUE(end.has_value());
+    EXPECT_EQ(end->code, errc::cancelled) << end->describe();
+    // Each frame is one acquisition of the simulator (seeds 11, 12, 13, ...), in order.
+    sim::SimDigitizerSettings s;
+    s.truth.s0_um = 1000.0;
+    s.fixed_position = {2500.0, 0.0, 0.0};
+    s.seed = 11;
+    s.time_scale = 0.0;
+    s.photon_counting = model::PhotonCountingDetector{};
+    s.analog = model::AnalogDetector{};
+    sim::SimDigitizer reference(s, run_inline());
+    ASSERT_TRUE(open_sync(reference).ok());
+    const auto frames = got.frames();
+    ASSERT_GE(frames.size(), 3U);
+    for (std::size_t k = 0; k < 3; ++k) {
+        auto want = [&] {
+            auto f = acquire_async(reference, 500);
+            return wait(f);
+        }();
+        ASSERT_TRUE(want.ok());
+        EXPECT_EQ(frames[k].shots, 500U);
+        EXPECT_LE(frames[k].start, frames[k].end);
+        expect_matches_simulator(frames[k], want.value());
+    }
+    // SLAVE ended push mode: the driver acquires on request again.
+    auto after = [&] {
+        auto f = acquire_async(d, 400);
+        return wait(f);
+    }();
+    ASSERT_TRUE(after.ok()) << after.error().describe();
+    EXPECT_EQ(after.value().shots, 400U);
+}
+
+TEST(LicelDigitizer, PushModeWithoutFramesEndsInTimeoutAndRefusesBadRequests) {
+    ServerProcess server({"--time-scale", "1"});
+    LicelDigitizer d(settings_for(server.port()), run_inline());
+    ASSERT_TRUE(open_sync(d).ok());
+    PushFrames slow;
+    d.start_push(40000, 300ms, slow.handler());  // 10 s of shots per frame
+    const auto end = slow.wait_end();
+    ASSERT_TRUE(end.has_value());
+    EXPECT_EQ(end->code, errc::timeout) << end->describe();
+    EXPECT_NE(end->message.find("no frame within 300 ms"), std::string::npos) << end->message;
+    for (const std::uint32_t shots : {0U, 1U, 65535U}) {
+        PushFrames bad;
+        d.start_push(shots, 1s, bad.handler());
+        const auto e = bad.wait_end();
+        ASSERT_TRUE(e.has_value());
+        EXPECT_EQ(e->code, licel_errc::shots_out_of_range) << shots;
+    }
+    LicelDigitizer closed(settings_for(server.port()), run_inline());
+    PushFrames unopened;
+    closed.start_push(100, 1s, unopened.handler());
+    ASSERT_TRUE(unopened.wait_end().has_value());
+    EXPECT_EQ(unopened.wait_end()->code, errc::not_open);
 }
 
 TEST(LicelDigitizer, CancelEndsTheAcquisitionAndTheDriverStaysUsable) {

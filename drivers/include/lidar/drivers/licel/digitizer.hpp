@@ -87,6 +87,22 @@ class LicelDigitizer final : public Digitizer {
     // "licel 10.0.0.2:2055 TR0".
     [[nodiscard]] std::string describe() const override;
 
+    // Continuous acquisition in the controller's push mode, on an open driver: the
+    // recorder acquires `shots` shots over and over and sends each acquisition unasked on
+    // the push port (the command port + 1), so nothing is polled and no shot is lost between
+    // acquisitions. "MPUSH <shots> <recorder> <bins+1> LSW|MSW|PC|PHM <memory>..." for the
+    // channels read (PHM when the sums need it). `frame` receives every acquisition as a
+    // profile (its `end` the time it arrived, its `start` that of the previous one), then
+    // exactly one error that ends push mode: errc::cancelled after stop_push() or close(),
+    // errc::timeout when no frame comes within frame_timeout, errc::protocol for a frame
+    // without its delimiter, errc::disconnected for a lost link (the driver then is in its
+    // error state, as after a failed acquire()), a refusal of the controller. stop_push()
+    // sends SLAVE, which ends push mode on the controller. While push mode runs, acquire()
+    // and open() are busy. Any thread; `frame` runs through Post.
+    void start_push(std::uint32_t shots, std::chrono::milliseconds frame_timeout,
+                    ProfileHandler frame);
+    void stop_push() noexcept;
+
     // Any thread. The recorder type read at open() (nullopt before a successful open).
     [[nodiscard]] std::optional<LicelRecorderType> recorder_type() const;
     // Any thread. Bins whose analog clip flag was set in the last profile.

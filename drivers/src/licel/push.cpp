@@ -1,0 +1,235 @@
+// LicelDigitizer's push mode (digitizer.hpp, start_push): MPUSH on the command link, frames
+// on a second connection to the push port. Runs on the driver's I/O thread like every
+// other coroutine of digitizer_impl.hpp.
+#include "licel/digitizer_impl.hpp"
+
+// GCC 12 reports -Wmismatched-new-delete for the frame of the longest coroutine below:
+// Asio's awaitable frames are allocated by awaitable_frame_base::operator new (its
+// recycling allocator) and freed by the matching operator delete, which the warning fails
+// to pair after inlining. Not a defect of this file; silenced for this translation unit.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
+namespace lidar::drivers::licel {
+
+namespace {
+
+// The MPUSH request for the channels the settings read.
+protocol::PushRequest push_request(const LicelSettings& settings, unsigned adc_bits,
+                                   unsigned pc_bits, std::uint32_t shots) {
+    protocol::PushRequest request;
+    request.shots = shots;
+    const std::uint32_t words = settings.bins + 1;  // + the invalid word 0
+    const auto add = [&](protocol::Dataset d) {
+        request.datasets.push_back({settings.recorder, words, d, settings.memory});
+    };
+    if (settings.analog) {
+        add(protocol::Dataset::analog_lsw);
+        add(protocol::Dataset::analog_msw);
+    }
+    if (settings.photon_counting) add(protocol::Dataset::photon);
+    if (needs_high_word(settings, adc_bits, pc_bits, shots)) add(protocol::Dataset::high_word);
+    return request;
+}
+
+// One frame as a profile; the shots are the last dataset's shot word.
+Result<AcquiredProfile> frame_profile(const LicelSettings& settings, unsigned adc_bits,
+                                      unsigned pc_bits, const protocol::PushRequest& request,
+                                      protocol::PushFrame frame, std::size_t& clipped) {
+    DataBlocks blocks;
+    std::uint32_t shots = 0;
+    for (std::size_t i = 0; i < request.datasets.size(); ++i) {
+        auto block = std::move(frame.blocks[i]);
+        block.erase(block.begin());  // word 0 is not valid, as in DATA?
+        shots = protocol::push_shots(frame.shot_words[i]);
+        switch (request.datasets[i].dataset) {
+            case protocol::Dataset::analog_lsw:
+                blocks.lsw = std::move(block);
+                break;
+            case protocol::Dataset::analog_msw:
+                blocks.msw = std::move(block);
+                break;
+            case protocol::Dataset::photon:
+                blocks.pho = std::move(block);
+                break;
+            default:
+                blocks.phm = std::move(block);
+                break;
+        }
+    }
+    if (shots == 0) return make_error(errc::protocol, "a frame of 0 shots");
+    return profile_from_blocks(settings, adc_bits, pc_bits, shots, blocks, clipped);
+}
+
+}  // namespace
+
+void LicelDigitizer::Impl::arm_push_deadline(std::chrono::milliseconds timeout) {
+    const std::uint64_t seq = ++push_deadline_seq;
+    push_deadline_hit = false;
+    push_deadline.expires_after(timeout);
+    push_deadline.async_wait([this, seq](const error_code& ec) {
+        if (ec || seq != push_deadline_seq) return;
+        push_deadline_hit = true;
+        error_code ignored;
+        push_socket.cancel(ignored);
+    });
+}
+
+asio::awaitable<void> LicelDigitizer::Impl::run_push(std::uint32_t shots,
+                                                     std::chrono::milliseconds frame_timeout,
+                                                     std::uint64_t gen) {
+    Error end = co_await do_push(shots, frame_timeout, gen);
+    if (!alive(gen)) co_return;  // close() already completed the handler
+    error_code ignored;
+    ++push_deadline_seq;
+    push_deadline.cancel();
+    push_socket.close(ignored);
+    if (end.code != errc::cancelled && end.code != errc::timeout &&
+        end.code.category() != licel_category()) {
+        end = fail_link(gen, end);
+    }
+    ProfileHandler h;
+    {
+        std::lock_guard lock(mutex);
+        h = std::move(push_frame);
+        push_frame = nullptr;
+        acquiring = false;
+    }
+    if (h) post([h = std::move(h), e = std::move(end)]() { h(e); });
+}
+
+asio::awaitable<Error> LicelDigitizer::Impl::do_push(std::uint32_t shots,
+                                                     std::chrono::milliseconds frame_timeout,
+                                                     std::uint64_t gen) {
+    error_code ec;
+    // The push port first, so that the first frame finds the connection.
+    const auto push_port = static_cast<std::uint16_t>(settings.port + protocol::kPushPortOffset);
+    const std::string where = source + ": push port " + std::to_string(push_port);
+    tcp::resolver resolver(io);
+    arm_push_deadline(settings.connect_timeout);
+    const auto endpoints = co_await resolver.async_resolve(
+        settings.host, std::to_string(push_port), asio::redirect_error(asio::use_awaitable, ec));
+    if (!ec) {
+        co_await asio::async_connect(push_socket, endpoints,
+                                     asio::redirect_error(asio::use_awaitable, ec));
+    }
+    const bool connect_timed_out = push_deadline_hit;
+    ++push_deadline_seq;
+    push_deadline.cancel();
+    if (!alive(gen) || push_stop.load()) co_return make_error(errc::cancelled, where + ": stopped");
+    if (ec) {
+        co_return make_error(
+            connect_timed_out ? errc::timeout : errc::disconnected,
+            where + ": cannot connect: " +
+                (connect_timed_out ? std::string("no connection within ") +
+                                         std::to_string(settings.connect_timeout.count()) + " ms"
+                                   : ec.message()));
+    }
+    push_socket.set_option(tcp::no_delay(true), ec);
+
+    const protocol::PushRequest request = push_request(settings, adc_bits, pc_bits, shots);
+    if (auto s = co_await command_executed(protocol::mpush_command(request), gen); !s)
+        co_return s.error();
+
+    const std::size_t frame_bytes = protocol::push_frame_bytes(request.datasets);
+    std::vector<std::uint8_t> bytes(frame_bytes);
+    auto previous = std::chrono::system_clock::now();
+    std::optional<Error> failure;
+    while (!push_stop.load()) {
+        arm_push_deadline(frame_timeout);
+        const std::size_t got = co_await asio::async_read(
+            push_socket, asio::buffer(bytes), asio::redirect_error(asio::use_awaitable, ec));
+        const bool timed_out = push_deadline_hit;
+        ++push_deadline_seq;
+        push_deadline.cancel();
+        if (!alive(gen)) co_return make_error(errc::cancelled, where + ": closed");
+        if (push_stop.load()) break;
+        if (ec) {
+            if (timed_out) {
+                failure = make_error(errc::timeout, where + ": no frame within " +
+                                                        std::to_string(frame_timeout.count()) +
+                                                        " ms (" + std::to_string(got) + " of " +
+                                                        std::to_string(frame_bytes) + " bytes)");
+                break;
+            }
+            co_return make_error(errc::disconnected, where + ": " + ec.message());
+        }
+        auto frame = protocol::parse_push_frame(bytes, request.datasets);
+        if (!frame) {
+            failure = make_error(errc::protocol, where + ": " + frame.error().message);
+            break;
+        }
+        std::size_t clipped = 0;
+        auto made =
+            frame_profile(settings, adc_bits, pc_bits, request, std::move(frame).value(), clipped);
+        if (!made) {
+            failure = make_error(made.error().code, where + ": " + made.error().message);
+            break;
+        }
+        AcquiredProfile p = std::move(made).value();
+        p.start = previous;
+        p.end = previous = std::chrono::system_clock::now();
+        p.source = source;
+        ProfileHandler h;
+        {
+            std::lock_guard lock(mutex);
+            clipped_bins = clipped;
+            ++profiles;
+            h = push_frame;
+        }
+        if (h) post([h = std::move(h), p = std::move(p)]() mutable { h(std::move(p)); });
+    }
+    // SLAVE ends push mode on the controller; its outcome does not hide an earlier failure.
+    error_code ignored;
+    push_socket.close(ignored);
+    const Status slave = co_await command_executed(protocol::slave_command(), gen);
+    if (failure) co_return *failure;
+    if (!slave) co_return slave.error();
+    co_return make_error(errc::cancelled, source + ": push mode stopped");
+}
+
+void LicelDigitizer::start_push(std::uint32_t shots, std::chrono::milliseconds frame_timeout,
+                                ProfileHandler frame) {
+    Impl& d = *impl_;
+    std::optional<Error> refusal;
+    std::uint64_t gen = 0;
+    {
+        std::lock_guard lock(d.mutex);
+        if (d.open_done || d.acquire_done || d.push_frame) {
+            refusal = make_error(errc::busy, d.source + ": another operation is running");
+        } else if (d.state != DeviceState::active) {
+            refusal = make_error(d.state == DeviceState::error ? errc::faulted : errc::not_open,
+                                 d.source + ": not open");
+        } else if (shots < protocol::kMinShots || shots > protocol::kMaxShots) {
+            refusal = make_error(licel_errc::shots_out_of_range,
+                                 d.source + ": " + std::to_string(shots) +
+                                     " shots requested; a recorder sums 2 .. 65534 shots");
+        } else if (frame_timeout.count() <= 0) {
+            refusal = make_error(errc::invalid_argument, d.source + ": timeout must be > 0 ms");
+        } else {
+            d.push_frame = std::move(frame);
+            d.acquiring = true;
+            d.push_stop = false;
+            gen = d.generation;
+        }
+    }
+    if (refusal) {
+        d.post([frame = std::move(frame), e = std::move(*refusal)]() { frame(e); });
+        return;
+    }
+    asio::co_spawn(d.io, d.run_push(shots, frame_timeout, gen), asio::detached);
+}
+
+void LicelDigitizer::stop_push() noexcept {
+    Impl& d = *impl_;
+    d.push_stop = true;
+    try {
+        asio::post(d.io, [&d] {
+            error_code ignored;
+            d.push_socket.cancel(ignored);
+        });
+    } catch (...) {
+        // The flag alone ends push mode after the next frame or its timeout.
+    }
+}
+
+}  // namespace lidar::drivers::licel
