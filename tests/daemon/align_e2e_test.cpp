@@ -241,6 +241,18 @@ TEST(Align, IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable) {
     ASSERT_TRUE(c.call("events.subscribe").contains("result"));
     EXPECT_EQ(error_code(c.call("focus.align")), -32004);  // not armed
     ASSERT_TRUE(c.call("laser.arm").contains("result"));
+    // Armed but inhibited: refused, as any operation that would fire the laser.
+    const auto set_inhibit = [&](bool on) {
+        json::object p;
+        p["action"] = "set_inhibit";
+        p["value"] = on;
+        return c.call("sim.control", p).contains("result");
+    };
+    ASSERT_TRUE(set_inhibit(true));
+    const auto inhibited = c.call("focus.align");
+    EXPECT_EQ(error_code(inhibited), -32004);
+    EXPECT_NE(json::serialize(inhibited).find("inhibit"), std::string::npos);
+    ASSERT_TRUE(set_inhibit(false));
     // z, x, y untrusted until homed: the message names the axis.
     const auto untrusted = c.call("focus.align");
     EXPECT_EQ(error_code(untrusted), -32000);
