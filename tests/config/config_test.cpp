@@ -5,9 +5,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <boost/json.hpp>
 #include <filesystem>
 #include <fstream>
-#include <boost/json.hpp>
 #include <lidar/config/config.hpp>
 #include <sstream>
 #include <string>
@@ -233,6 +233,51 @@ TEST(Examples, HardwareCombinations) {
     EXPECT_TRUE(contains(rtu.effective_toml, "rtu")) << rtu.effective_toml;
 }
 
+// A station's channels, listed in [[digitizer.licel.channel]]: the digitizer reads them in
+// that order; a bad channel is named with its index and key.
+TEST(Examples, LicelChannelsAreReadInOrderAndCheckedByName) {
+    const std::string licel = R"([digitizer]
+driver = "licel"
+
+[digitizer.licel]
+host = "10.0.0.2"
+
+[[digitizer.licel.channel]]
+recorder = 0
+kind = "analog"
+input_range_mv = 100
+pmt_voltage_v = 850
+
+[[digitizer.licel.channel]]
+recorder = 0
+kind = "photon-counting"
+discriminator = 8
+
+[[digitizer.licel.channel]]
+name = "355s"
+recorder = 1
+kind = "photon-counting"
+wavelength_nm = 355
+polarisation = "s"
+)";
+    const std::string text = replace(
+        default_text(), "[digitizer]\ndriver = \"sim\"\n\n[digitizer.sim]\nseed = 1\n", licel);
+    const Config c = cfg::parse(text, "test.toml", {});
+    EXPECT_EQ(c.digitizer.driver.name, "licel");
+    const auto recorder = c.digitizer.driver.settings->recorder();
+    ASSERT_TRUE(recorder.analog_input_range_mv.has_value());
+    EXPECT_EQ(*recorder.analog_input_range_mv, 100.0);  // the first analog channel's
+    EXPECT_TRUE(contains(c.effective_toml, "355s")) << c.effective_toml;
+    const auto bad = error_of(replace(text, "polarisation = \"s\"", "polarisation = \"x\""));
+    EXPECT_TRUE(contains(bad.key(), "digitizer.licel.channel")) << bad.what();
+    EXPECT_TRUE(contains(bad.key(), "polarisation")) << bad.what();
+    const auto twice =
+        error_of(replace(text, "name = \"355s\"\nrecorder = 1", "name = \"355s\"\nrecorder = 0"));
+    EXPECT_TRUE(contains(twice.what(), "licel.channel[2].recorder")) << twice.what();
+    const auto kind = error_of(replace(text, "kind = \"analog\"", "kind = \"both\""));
+    EXPECT_TRUE(contains(kind.key(), "kind")) << kind.what();
+}
+
 // --- errors in the file -------------------------------------------------------------------
 
 TEST(Errors, UnknownTopLevelKey) {
@@ -246,8 +291,8 @@ TEST(Errors, UnknownTopLevelKey) {
 }
 
 TEST(Errors, UnknownKeyInASubtable) {
-    const std::string text =
-        replace(default_text(), "[digitizer.sim]\nseed = 1", "[digitizer.sim]\nseed = 1\n  seeed = 3");
+    const std::string text = replace(default_text(), "[digitizer.sim]\nseed = 1",
+                                     "[digitizer.sim]\nseed = 1\n  seeed = 3");
     const auto e = error_of(text);
     EXPECT_EQ(e.line(), line_of(text, "  seeed = 3"));
     EXPECT_EQ(e.column(), 3);
@@ -471,8 +516,7 @@ TEST(Overrides, AxisIndexAppends) {
     // then refuse a tip without its tilt); index 1 changes the x axis.
     const auto e = error_of(default_text(), {"stage.axis.3.axis=tip", "stage.axis.3.driver=sim"});
     EXPECT_TRUE(contains(e.message(), "tip is configured without tilt")) << e.what();
-    const Config c =
-        cfg::default_config({"stage.axis.1.min_um=-200", "stage.axis.1.max_um=200"});
+    const Config c = cfg::default_config({"stage.axis.1.min_um=-200", "stage.axis.1.max_um=200"});
     ASSERT_EQ(c.stage.axes.size(), 3U);
     EXPECT_EQ(c.stage.axes[0].motion.axis, lidar::drivers::Axis::z);
     EXPECT_EQ(c.stage.axes[1].motion.axis, lidar::drivers::Axis::x);
@@ -484,8 +528,9 @@ TEST(Errors, LateralAxesComeInPairsAndOneActuatorAtATime) {
     const auto lone = error_of(replace(default_text(), "axis = \"y\"", "axis = \"tilt\""));
     EXPECT_TRUE(contains(lone.message(), "needs both axes")) << lone.what();
     // A mirror (tip and tilt) beside the fiber stage.
-    const auto both = error_of(default_text(), {"stage.axis.3.axis=tip", "stage.axis.3.driver=sim",
-                                                "stage.axis.4.axis=tilt", "stage.axis.4.driver=sim"});
+    const auto both =
+        error_of(default_text(), {"stage.axis.3.axis=tip", "stage.axis.3.driver=sim",
+                                  "stage.axis.4.axis=tilt", "stage.axis.4.driver=sim"});
     EXPECT_TRUE(contains(both.message(), "one lateral actuator at a time")) << both.what();
     // A mirror instead of the stage is fine.
     std::string mirror = replace(default_text(), "axis = \"x\"", "axis = \"tip\"");
@@ -501,8 +546,10 @@ TEST(Errors, AlignmentKeysAreRanged) {
     EXPECT_TRUE(contains(error_of(default_text(), {"alignment.steps_um=[]"}).message(),
                          "at least one step"));
     EXPECT_EQ(error_of(default_text(), {"alignment.q_um=[1e9]"}).key(), "alignment.q_um[0]");
-    EXPECT_TRUE(contains(error_of(default_text(), {"alignment.budget_shots=400", "alignment.min_shots=100"}).message(),
-                         "5 * min_shots"));
+    EXPECT_TRUE(
+        contains(error_of(default_text(), {"alignment.budget_shots=400", "alignment.min_shots=100"})
+                     .message(),
+                 "5 * min_shots"));
 }
 
 TEST(Overrides, UnknownKeyNamesSet) {
@@ -569,10 +616,7 @@ TEST(HostileFiles, OnlyARegularFileOfBoundedSizeIsRead) {
     }
     std::filesystem::resize_file(big, cfg::max_config_bytes + 1);
     const std::vector<std::pair<std::filesystem::path, std::string>> cases = {
-        {dir, "a directory"},
-        {fifo, "a FIFO"},
-        {zero, "a character device"},
-        {big, "larger than"}};
+        {dir, "a directory"}, {fifo, "a FIFO"}, {zero, "a character device"}, {big, "larger than"}};
     for (const auto& [path, why] : cases) {
         SCOPED_TRACE(path.string());
         try {

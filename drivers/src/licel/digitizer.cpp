@@ -8,6 +8,7 @@
 // handlers) is guarded by `mutex`; handlers are posted through Post after the lock is
 // released. Every coroutine carries the link generation it was started in: close()
 // advances it, so a coroutine that resumes after a close() touches nothing.
+#include <algorithm>
 #include <lidar/drivers/licel/digitizer.hpp>
 
 #include "licel/digitizer_impl.hpp"
@@ -57,6 +58,58 @@ void LicelSettings::validate() const {
     if (discriminator < -1 || discriminator > static_cast<int>(protocol::kMaxDiscriminator)) {
         reject("discriminator", std::to_string(discriminator), "-1 (as set) or in [0, 63]");
     }
+    std::vector<std::string> names;
+    std::vector<std::string> inputs;
+    for (std::size_t i = 0; i < channels.size(); ++i) {
+        const LicelChannel& c = channels[i];
+        const std::string at = "channel[" + std::to_string(i) + "].";
+        if (c.recorder > 15) reject(at + "recorder", std::to_string(c.recorder), "in [0, 15]");
+        if (c.memory < 'A' || c.memory > 'D')
+            reject(at + "memory", std::string(1, c.memory), "'A'..'D'");
+        if (!(c.wavelength_nm > 100.0 && c.wavelength_nm < 20000.0))
+            reject(at + "wavelength_nm", num(c.wavelength_nm), "in (100, 20000) nm");
+        if (std::string_view("opsrl").find(c.polarisation) == std::string_view::npos)
+            reject(at + "polarisation", std::string(1, c.polarisation), "o, p, s, r or l");
+        if (c.pmt_voltage_v > 3000)
+            reject(at + "pmt_voltage_v", std::to_string(c.pmt_voltage_v), "in [0, 3000] V");
+        if (c.discriminator < -1 || c.discriminator > static_cast<int>(protocol::kMaxDiscriminator))
+            reject(at + "discriminator", std::to_string(c.discriminator),
+                   "-1 (as set) or in [0, 63]");
+        if (!(c.input_range_mv == 500.0 || c.input_range_mv == 100.0 || c.input_range_mv == 20.0))
+            reject(at + "input_range_mv", num(c.input_range_mv), "500, 100 or 20");
+        for (const char ch : c.name) {
+            if (ch <= ' ' || ch > '~' || ch == '"')
+                reject(at + "name", "\"" + c.name + "\"",
+                       "printable ASCII without spaces or quotes");
+        }
+        const std::string input =
+            std::to_string(c.recorder) + c.memory + (c.photon_counting ? "pc" : "an");
+        if (std::find(inputs.begin(), inputs.end(), input) != inputs.end())
+            reject(at + "recorder", std::to_string(c.recorder),
+                   "a recorder memory whose " +
+                       std::string(c.photon_counting ? "photon-counting" : "analog") +
+                       " input no other channel reads");
+        inputs.push_back(input);
+        // One input range and one discriminator per recorder.
+        for (std::size_t j = 0; j < i; ++j) {
+            const LicelChannel& o = channels[j];
+            if (o.recorder != c.recorder || o.photon_counting != c.photon_counting) continue;
+            if (!c.photon_counting && o.input_range_mv != c.input_range_mv)
+                reject(at + "input_range_mv", num(c.input_range_mv),
+                       "the range of recorder " + std::to_string(c.recorder) +
+                           "'s other analog channel (" + num(o.input_range_mv) + ")");
+            if (c.photon_counting &&
+                (o.discriminator != c.discriminator || o.threshold_high != c.threshold_high))
+                reject(at + "discriminator", std::to_string(c.discriminator),
+                       "the setting of recorder " + std::to_string(c.recorder) +
+                           "'s other photon-counting channel");
+        }
+    }
+    for (const auto& c : effective_channels()) {
+        if (std::find(names.begin(), names.end(), c.name) != names.end())
+            reject("channel.name", "\"" + c.name + "\"", "unique");
+        names.push_back(c.name);
+    }
     if (connect_timeout.count() <= 0) {
         reject("connect_timeout", std::to_string(connect_timeout.count()) + " ms", "> 0 ms");
     }
@@ -66,6 +119,35 @@ void LicelSettings::validate() const {
     if (poll_period.count() <= 0) {
         reject("poll_period", std::to_string(poll_period.count()) + " ms", "> 0 ms");
     }
+}
+
+std::vector<LicelChannel> LicelSettings::effective_channels() const {
+    std::vector<LicelChannel> out = channels;
+    if (out.empty()) {
+        LicelChannel c;
+        c.recorder = recorder;
+        c.memory = memory;
+        c.wavelength_nm = wavelength_nm;
+        c.discriminator = discriminator;
+        c.threshold_high = threshold_high;
+        c.input_range_mv = input_range_mv;
+        if (analog) {
+            c.photon_counting = false;
+            out.push_back(c);
+        }
+        if (photon_counting) {
+            c.photon_counting = true;
+            out.push_back(c);
+        }
+    }
+    for (auto& c : out) {
+        if (!c.name.empty()) continue;
+        char buf[64];
+        std::snprintf(buf, sizeof buf, "%.0f%c-%s-TR%u", c.wavelength_nm, c.polarisation,
+                      c.photon_counting ? "pc" : "an", c.recorder);
+        c.name = buf;
+    }
+    return out;
 }
 
 LicelDigitizer::LicelDigitizer(LicelSettings settings, Post post) {

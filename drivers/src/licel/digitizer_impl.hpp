@@ -28,6 +28,7 @@
 #include <cmath>
 #include <cstdio>
 #include <future>
+#include <map>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -37,6 +38,15 @@ namespace lidar::drivers::licel {
 namespace asio = boost::asio;
 using asio::ip::tcp;
 using boost::system::error_code;
+
+// "licel 10.0.0.2:2055 TR0", or "... TR0+TR3" for several recorders.
+inline std::string describe_source(const std::string& host, std::uint16_t port,
+                                   const std::vector<unsigned>& recorders) {
+    std::string s = "licel " + host + ":" + std::to_string(port) + " ";
+    for (std::size_t i = 0; i < recorders.size(); ++i)
+        s += (i > 0 ? "+TR" : "TR") + std::to_string(recorders[i]);
+    return s;
+}
 
 inline std::string strip_terminator(std::string_view s) {
     return std::string(s.substr(0, s.size() >= 2 ? s.size() - 2 : 0));
@@ -50,8 +60,7 @@ struct LicelDigitizer::Impl {
           socket(io),
           deadline(io),
           poll_timer(io),
-          source("licel " + settings.host + ":" + std::to_string(settings.port) + " TR" +
-                 std::to_string(settings.recorder)),
+          source(describe_source(settings.host, settings.port, recorders)),
           push_socket(io),
           push_deadline(io),
           thread([this] { io.run(); }) {}
@@ -80,8 +89,10 @@ struct LicelDigitizer::Impl {
     std::uint64_t deadline_seq = 0;
     bool deadline_hit = false;
     std::string rx;  // bytes received and not yet consumed
-    unsigned adc_bits = 12;
-    unsigned pc_bits = 4;
+    // The channels read and, per recorder they use (ascending), its bit widths (TRTYPE?).
+    const std::vector<LicelChannel> channels = settings.effective_channels();
+    const std::vector<unsigned> recorders = recorders_of(channels);
+    std::map<unsigned, RecorderBits> bits;
     const std::string source;
 
     // ---- Push mode (push.cpp) -----------------------------------------------------------
@@ -224,11 +235,11 @@ struct LicelDigitizer::Impl {
     }
 
     // I/O thread. DATA? for `words` words: exactly 2 * words bytes come back.
-    asio::awaitable<Result<std::vector<std::uint16_t>>> read_block(protocol::Dataset dataset,
+    asio::awaitable<Result<std::vector<std::uint16_t>>> read_block(unsigned recorder, char memory,
+                                                                   protocol::Dataset dataset,
                                                                    std::uint32_t words,
                                                                    std::uint64_t gen) {
-        const std::string command =
-            protocol::data_command(settings.recorder, words, dataset, settings.memory);
+        const std::string command = protocol::data_command(recorder, words, dataset, memory);
         const std::string name = strip_terminator(command);
         if (!rx.empty()) {
             co_return make_error(errc::protocol, source + ": " + std::to_string(rx.size()) +
@@ -313,8 +324,17 @@ struct LicelDigitizer::Impl {
             co_return make_error(errc::disconnected, source + ": cannot connect: " + ec.message());
         }
         socket.set_option(tcp::no_delay(true), ec);
-        if (auto st = co_await command_executed(protocol::select_command(settings.recorder), gen);
-            !st) {
+        for (const unsigned r : recorders) {
+            if (auto st = co_await open_recorder(r, gen); !st) co_return st;
+        }
+        co_return Status{};
+    }
+
+    // I/O thread. One recorder at open(): SELECT, STAT? (installed?), TRTYPE? (bit
+    // widths), then the input range of its analog channels and the discriminator of its
+    // photon-counting ones.
+    asio::awaitable<Status> open_recorder(unsigned r, std::uint64_t gen) {
+        if (auto st = co_await command_executed(protocol::select_command(r), gen); !st) {
             co_return st;
         }
         // The controller selects any number; STAT? tells whether a recorder is there.
@@ -323,7 +343,7 @@ struct LicelDigitizer::Impl {
         if (auto st = protocol::parse_status(present.value()); !st) {
             const auto code =
                 st.error().code == errc::protocol ? licel_errc::no_such_recorder : st.error().code;
-            co_return make_error(code, source + ": recorder " + std::to_string(settings.recorder) +
+            co_return make_error(code, source + ": recorder " + std::to_string(r) +
                                            " is not installed: " + st.error().message);
         }
         auto reply = co_await transact(protocol::trtype_command(), gen);
@@ -332,35 +352,42 @@ struct LicelDigitizer::Impl {
         if (!parsed)
             co_return make_error(parsed.error().code, source + ": " + parsed.error().message);
         const auto& t = parsed.value();
-        adc_bits = settings.adc_bits != 0 ? settings.adc_bits : t.adc_bits;
-        pc_bits = t.pc_bits;
-        if (adc_bits != 12 && adc_bits != 16) {
+        RecorderBits b{settings.adc_bits != 0 ? settings.adc_bits : t.adc_bits, t.pc_bits};
+        if (b.adc_bits != 12 && b.adc_bits != 16) {
             co_return make_error(errc::not_supported,
-                                 source + ": recorder has " + std::to_string(adc_bits) +
+                                 source + ": recorder " + std::to_string(r) + " has " +
+                                     std::to_string(b.adc_bits) +
                                      "-bit ADC; the driver reads 12- and 16-bit recorders");
         }
+        bits[r] = b;
         // The configuration is the truth: the input range and the discriminator are set.
-        const auto range = protocol::range_command(settings.input_range_mv);
-        if (auto st = co_await command_replied(
-                *range, protocol::range_reply_phrase(settings.input_range_mv), gen);
-            !st) {
-            co_return st;
-        }
-        if (settings.photon_counting && settings.discriminator >= 0) {
-            if (auto st = co_await command_replied(
-                    protocol::threshold_command(settings.threshold_high), "Damping", gen);
-                !st) {
-                co_return st;
+        for (const auto& c : channels) {
+            if (c.recorder != r) continue;
+            if (!c.photon_counting) {
+                const auto range = protocol::range_command(c.input_range_mv);
+                if (auto st = co_await command_replied(
+                        *range, protocol::range_reply_phrase(c.input_range_mv), gen);
+                    !st) {
+                    co_return st;
+                }
+            } else if (c.discriminator >= 0) {
+                if (auto st = co_await command_replied(
+                        protocol::threshold_command(c.threshold_high), "Damping", gen);
+                    !st) {
+                    co_return st;
+                }
+                if (auto st = co_await command_replied(
+                        protocol::discriminator_command(static_cast<unsigned>(c.discriminator)),
+                        "set to", gen);
+                    !st) {
+                    co_return st;
+                }
             }
-            if (auto st = co_await command_replied(
-                    protocol::discriminator_command(static_cast<unsigned>(settings.discriminator)),
-                    "set to", gen);
-                !st) {
-                co_return st;
-            }
         }
-        std::lock_guard lock(mutex);
-        type = LicelRecorderType{t.adc_bits, t.pc_bits, t.fifo_length, t.bin_width, t.id};
+        if (r == recorders.front()) {
+            std::lock_guard lock(mutex);
+            type = LicelRecorderType{t.adc_bits, t.pc_bits, t.fifo_length, t.bin_width, t.id};
+        }
         co_return Status{};
     }
 
@@ -388,93 +415,124 @@ struct LicelDigitizer::Impl {
         return make_error(errc::cancelled, source + ": acquisition cancelled");
     }
 
+    // I/O thread. STAT? of one recorder (selected first when there are several).
+    asio::awaitable<Result<protocol::RecorderStatus>> status_of(unsigned r, bool several,
+                                                                std::uint64_t gen) {
+        if (several) {
+            if (auto s = co_await command_executed(protocol::select_command(r), gen); !s)
+                co_return s.error();
+        }
+        auto reply = co_await transact(protocol::status_command(), gen);
+        if (!reply) co_return reply.error();
+        auto st = protocol::parse_status(reply.value());
+        if (!st) co_return make_error(st.error().code, source + ": " + st.error().message);
+        co_return st.value();
+    }
+
+    // I/O thread. STOP, or MSTOP on every recorder.
+    asio::awaitable<Status> stop_all(bool several, std::uint64_t gen) {
+        if (!several) co_return co_await stop_recorder(gen);
+        if (auto s = co_await command_executed(protocol::select_command(recorders), gen); !s)
+            co_return s;
+        co_return co_await command_executed(protocol::multi_stop_command(), gen);
+    }
+
     asio::awaitable<Result<AcquiredProfile>> do_acquire(AcquisitionRequest request,
                                                         std::uint64_t gen) {
         const auto give_up = std::chrono::steady_clock::now() + request.timeout;
         const std::uint32_t shots = request.shots;
-        if (auto s = co_await command_executed(protocol::select_command(settings.recorder), gen);
-            !s) {
-            co_return s.error();
+        const bool several = recorders.size() > 1;
+        // Several recorders start together on one trigger: SELECT a,b and the M... commands.
+        for (const unsigned r : recorders) {
+            if (auto s = co_await command_executed(protocol::select_command(r), gen); !s)
+                co_return s.error();
+            if (auto s = co_await command_executed(protocol::set_max_shots_command(shots), gen);
+                !s) {
+                co_return s.error();
+            }
         }
-        if (auto s = co_await command_executed(protocol::set_max_shots_command(shots), gen); !s) {
-            co_return s.error();
+        if (several) {
+            if (auto s = co_await command_executed(protocol::select_command(recorders), gen); !s)
+                co_return s.error();
         }
-        if (auto s = co_await command_executed(protocol::clear_command(), gen); !s)
-            co_return s.error();
+        // Commands chosen by a conditional are named first: GCC 12 destroys the temporary of
+        // a conditional expression twice when it is an argument of a co_await'ed call.
+        std::string clear = several ? protocol::multi_clear_command() : protocol::clear_command();
+        if (auto s = co_await command_executed(std::move(clear), gen); !s) co_return s.error();
         if (cancel_requested.load()) co_return cancelled_error();
-        if (auto s = co_await command_executed(protocol::start_command(), gen); !s)
-            co_return s.error();
+        std::string start = several ? protocol::multi_start_command() : protocol::start_command();
+        if (auto s = co_await command_executed(std::move(start), gen); !s) co_return s.error();
         AcquiredProfile p;
         p.start = std::chrono::system_clock::now();
-
-        // Poll until the recorder has left its armed state with the shots.
+        // Poll until every recorder has left its armed state with the shots.
         for (;;) {
-            auto reply = co_await transact(protocol::status_command(), gen);
-            if (!reply) co_return reply.error();
-            auto st = protocol::parse_status(reply.value());
-            if (!st) co_return make_error(st.error().code, source + ": " + st.error().message);
-            if (!st.value().armed || st.value().shots >= shots) break;
+            bool running = false;
+            std::uint32_t least = shots;
+            for (const unsigned r : recorders) {
+                auto st = co_await status_of(r, several, gen);
+                if (!st) co_return st.error();
+                if (st.value().armed && st.value().shots < shots) running = true;
+                least = std::min(least, st.value().shots);
+            }
+            if (!running) break;
             if (cancel_requested.load()) {
-                (void)co_await stop_recorder(gen);
+                (void)co_await stop_all(several, gen);
                 co_return cancelled_error();
             }
             if (std::chrono::steady_clock::now() >= give_up) {
-                (void)co_await stop_recorder(gen);
-                co_return make_error(errc::timeout,
-                                     source + ": " + std::to_string(st.value().shots) + " of " +
-                                         std::to_string(shots) + " shots after " +
-                                         std::to_string(request.timeout.count()) + " ms");
+                (void)co_await stop_all(several, gen);
+                co_return make_error(errc::timeout, source + ": " + std::to_string(least) + " of " +
+                                                        std::to_string(shots) + " shots after " +
+                                                        std::to_string(request.timeout.count()) +
+                                                        " ms");
             }
             error_code ec;
             poll_timer.expires_after(settings.poll_period);
             co_await poll_timer.async_wait(asio::redirect_error(asio::use_awaitable, ec));
             if (!alive(gen)) co_return make_error(errc::cancelled, source + ": closed");
             if (cancel_requested.load()) {
-                (void)co_await stop_recorder(gen);
+                (void)co_await stop_all(several, gen);
                 co_return cancelled_error();
             }
         }
-        const auto end = std::chrono::system_clock::now();
-        if (auto s = co_await stop_recorder(gen); !s) co_return s.error();
-        auto reply = co_await transact(protocol::status_command(), gen);
-        if (!reply) co_return reply.error();
-        auto st = protocol::parse_status(reply.value());
-        if (!st) co_return make_error(st.error().code, source + ": " + st.error().message);
+        p.end = std::chrono::system_clock::now();
+        if (auto s = co_await stop_all(several, gen); !s) co_return s.error();
         // Choice: STAT? gives the shots summed in the memory read below. (Some Licel client
         // code subtracts 2 "clearing cycles" from it; the public record does not say which
         // firmware does that, so the driver takes the count as reported.)
-        const std::uint32_t got = st.value().shots;
-        if (got == 0) {
-            co_return make_error(errc::protocol, source + ": recorder reports 0 shots after STOP");
+        std::map<unsigned, std::uint32_t> got;
+        for (const unsigned r : recorders) {
+            auto st = co_await status_of(r, several, gen);
+            if (!st) co_return st.error();
+            if (st.value().shots == 0) {
+                co_return make_error(errc::protocol, source + ": recorder " + std::to_string(r) +
+                                                         " reports 0 shots after STOP");
+            }
+            got[r] = st.value().shots;
         }
-
         const std::uint32_t words = settings.bins + 1;  // + the invalid word 0
-        DataBlocks blocks;
-        if (needs_high_word(settings, adc_bits, pc_bits, got)) {
-            auto b = co_await read_block(protocol::Dataset::high_word, words, gen);
-            if (!b) co_return b.error();
-            blocks.phm = std::move(b).value();
-        }
-        if (settings.analog) {
-            auto lsw = co_await read_block(protocol::Dataset::analog_lsw, words, gen);
-            if (!lsw) co_return lsw.error();
-            auto msw = co_await read_block(protocol::Dataset::analog_msw, words, gen);
-            if (!msw) co_return msw.error();
-            blocks.lsw = std::move(lsw).value();
-            blocks.msw = std::move(msw).value();
-        }
-        if (settings.photon_counting) {
-            auto pho = co_await read_block(protocol::Dataset::photon, words, gen);
-            if (!pho) co_return pho.error();
-            blocks.pho = std::move(pho).value();
-        }
         std::size_t clipped = 0;
-        auto made = profile_from_blocks(settings, adc_bits, pc_bits, got, blocks, clipped);
-        if (!made) co_return make_error(made.error().code, source + ": " + made.error().message);
-        const auto start = p.start;
-        p = std::move(made).value();
-        p.start = start;
-        p.end = end;
+        for (const auto& c : channels) {
+            const RecorderBits b = bits.at(c.recorder);
+            const std::uint32_t n = got.at(c.recorder);
+            std::vector<std::vector<std::uint16_t>> blocks;
+            const std::vector<protocol::Dataset> datasets = channel_datasets(c, b, n);
+            for (const auto d : datasets) {
+                auto block = co_await read_block(c.recorder, c.memory, d, words, gen);
+                if (!block) co_return block.error();
+                blocks.push_back(std::move(block).value());
+            }
+            std::size_t channel_clipped = 0;
+            auto made = channel_from_blocks(c, b, n, blocks, channel_clipped);
+            if (!made)
+                co_return make_error(made.error().code, source + ": " + made.error().message);
+            clipped += channel_clipped;
+            p.channels.push_back(std::move(made).value());
+        }
+        set_first_channel_views(p);
+        p.bin_width_m = settings.bin_width_m;
+        p.first_bin_range_m = settings.first_bin_range_m;
+        p.wavelength_nm = channels.front().wavelength_nm;
         p.source = source;
         {
             std::lock_guard lock(mutex);

@@ -17,7 +17,11 @@ class Configured final : public DigitizerDriverConfig {
     explicit Configured(licel::LicelSettings s) : s_(std::move(s)) {}
     RecorderInfo recorder() const override {
         RecorderInfo r;
-        r.analog_input_range_mv = s_.input_range_mv;
+        for (const auto& c : s_.effective_channels()) {
+            if (c.photon_counting) continue;
+            r.analog_input_range_mv = c.input_range_mv;  // the first analog channel's
+            break;
+        }
         r.adc_bits = s_.adc_bits;
         return r;
     }
@@ -41,6 +45,27 @@ std::shared_ptr<const DigitizerDriverConfig> read(config::Section& l, const Read
     x.memory = l.choice<char>("memory", x.memory, {{"A", 'A'}, {"B", 'B'}});
     x.discriminator = l.integer_as<int>("discriminator", x.discriminator, -1, 63);
     x.threshold_high = l.flag("threshold_high", x.threshold_high);
+    // [[digitizer.licel.channel]]: the instrument's channels, on one or more recorders.
+    for (auto& t : l.tables("channel")) {
+        licel::LicelChannel c;
+        c.name = t.text("name", c.name);
+        c.recorder = t.integer_as<unsigned>("recorder", c.recorder, 0, 15);
+        c.memory =
+            t.choice<char>("memory", c.memory, {{"A", 'A'}, {"B", 'B'}, {"C", 'C'}, {"D", 'D'}});
+        c.photon_counting =
+            t.choice<bool>("kind", std::nullopt, {{"photon-counting", true}, {"analog", false}});
+        c.wavelength_nm = t.number("wavelength_nm", ctx.scene->laser().wavelength_m() * 1e9,
+                                   above(100, 20000, "nm"));
+        c.polarisation =
+            t.choice<char>("polarisation", c.polarisation,
+                           {{"o", 'o'}, {"p", 'p'}, {"s", 's'}, {"r", 'r'}, {"l", 'l'}});
+        c.pmt_voltage_v = t.integer_as<unsigned>("pmt_voltage_v", c.pmt_voltage_v, 0, 3000, "V");
+        c.discriminator = t.integer_as<int>("discriminator", c.discriminator, -1, 63);
+        c.threshold_high = t.flag("threshold_high", c.threshold_high);
+        c.input_range_mv = t.number("input_range_mv", c.input_range_mv, above(0, 1e4, "mV"));
+        t.finish();
+        x.channels.push_back(std::move(c));
+    }
     x.connect_timeout = l.millis("connect_timeout_ms", x.connect_timeout, 1, 600'000);
     x.read_timeout = l.millis("read_timeout_ms", x.read_timeout, 1, 600'000);
     x.poll_period = l.millis("poll_ms", x.poll_period, 1, 60'000);

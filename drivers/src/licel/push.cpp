@@ -13,51 +13,55 @@ namespace lidar::drivers::licel {
 
 namespace {
 
-// The MPUSH request for the channels the settings read.
-protocol::PushRequest push_request(const LicelSettings& settings, unsigned adc_bits,
-                                   unsigned pc_bits, std::uint32_t shots) {
+// The MPUSH request for every channel, its datasets in the order channel_datasets() gives.
+protocol::PushRequest push_request(const std::vector<LicelChannel>& channels,
+                                   const std::map<unsigned, RecorderBits>& bits, std::uint32_t bins,
+                                   std::uint32_t shots) {
     protocol::PushRequest request;
     request.shots = shots;
-    const std::uint32_t words = settings.bins + 1;  // + the invalid word 0
-    const auto add = [&](protocol::Dataset d) {
-        request.datasets.push_back({settings.recorder, words, d, settings.memory});
-    };
-    if (settings.analog) {
-        add(protocol::Dataset::analog_lsw);
-        add(protocol::Dataset::analog_msw);
+    for (const auto& c : channels) {
+        for (const auto d : channel_datasets(c, bits.at(c.recorder), shots))
+            request.datasets.push_back({c.recorder, bins + 1, d, c.memory});  // + word 0
     }
-    if (settings.photon_counting) add(protocol::Dataset::photon);
-    if (needs_high_word(settings, adc_bits, pc_bits, shots)) add(protocol::Dataset::high_word);
     return request;
 }
 
-// One frame as a profile; the shots are the last dataset's shot word.
-Result<AcquiredProfile> frame_profile(const LicelSettings& settings, unsigned adc_bits,
-                                      unsigned pc_bits, const protocol::PushRequest& request,
-                                      protocol::PushFrame frame, std::size_t& clipped) {
-    DataBlocks blocks;
-    std::uint32_t shots = 0;
-    for (std::size_t i = 0; i < request.datasets.size(); ++i) {
-        auto block = std::move(frame.blocks[i]);
-        block.erase(block.begin());  // word 0 is not valid, as in DATA?
-        shots = protocol::push_shots(frame.shot_words[i]);
-        switch (request.datasets[i].dataset) {
-            case protocol::Dataset::analog_lsw:
-                blocks.lsw = std::move(block);
-                break;
-            case protocol::Dataset::analog_msw:
-                blocks.msw = std::move(block);
-                break;
-            case protocol::Dataset::photon:
-                blocks.pho = std::move(block);
-                break;
-            default:
-                blocks.phm = std::move(block);
-                break;
+// One frame as a profile; each channel's shots are its last dataset's shot word.
+Result<AcquiredProfile> frame_profile(const std::vector<LicelChannel>& channels,
+                                      const std::map<unsigned, RecorderBits>& bits,
+                                      std::uint32_t shots, protocol::PushFrame frame,
+                                      std::size_t& clipped) {
+    AcquiredProfile p;
+    clipped = 0;
+    std::size_t at = 0;
+    for (const auto& c : channels) {
+        const RecorderBits b = bits.at(c.recorder);
+        const std::size_t n = channel_datasets(c, b, shots).size();
+        std::vector<std::vector<std::uint16_t>> blocks;
+        std::uint32_t got = 0;
+        for (std::size_t k = 0; k < n; ++k, ++at) {
+            auto block = std::move(frame.blocks[at]);
+            block.erase(block.begin());  // word 0 is not valid, as in DATA?
+            blocks.push_back(std::move(block));
+            got = protocol::push_shots(frame.shot_words[at]);
         }
+        if (got == 0)
+            return make_error(errc::protocol, "channel " + c.name + ": a frame of 0 shots");
+        // The datasets were chosen for the shots asked for; a frame of fewer shots is read
+        // with the same layout.
+        std::size_t channel_clipped = 0;
+        auto made = channel_from_blocks(c, b, got, blocks, channel_clipped);
+        if (!made && made.error().code == errc::protocol && got != shots) {
+            return make_error(errc::protocol, "channel " + c.name + ": " + std::to_string(got) +
+                                                  " shots where MPUSH asked for " +
+                                                  std::to_string(shots));
+        }
+        if (!made) return made.error();
+        clipped += channel_clipped;
+        p.channels.push_back(std::move(made).value());
     }
-    if (shots == 0) return make_error(errc::protocol, "a frame of 0 shots");
-    return profile_from_blocks(settings, adc_bits, pc_bits, shots, blocks, clipped);
+    set_first_channel_views(p);
+    return p;
 }
 
 }  // namespace
@@ -126,7 +130,7 @@ asio::awaitable<Error> LicelDigitizer::Impl::do_push(std::uint32_t shots,
     }
     push_socket.set_option(tcp::no_delay(true), ec);
 
-    const protocol::PushRequest request = push_request(settings, adc_bits, pc_bits, shots);
+    const protocol::PushRequest request = push_request(channels, bits, settings.bins, shots);
     if (auto s = co_await command_executed(protocol::mpush_command(request), gen); !s)
         co_return s.error();
 
@@ -159,13 +163,15 @@ asio::awaitable<Error> LicelDigitizer::Impl::do_push(std::uint32_t shots,
             break;
         }
         std::size_t clipped = 0;
-        auto made =
-            frame_profile(settings, adc_bits, pc_bits, request, std::move(frame).value(), clipped);
+        auto made = frame_profile(channels, bits, shots, std::move(frame).value(), clipped);
         if (!made) {
             failure = make_error(made.error().code, where + ": " + made.error().message);
             break;
         }
         AcquiredProfile p = std::move(made).value();
+        p.bin_width_m = settings.bin_width_m;
+        p.first_bin_range_m = settings.first_bin_range_m;
+        p.wavelength_nm = channels.front().wavelength_nm;
         p.start = previous;
         p.end = previous = std::chrono::system_clock::now();
         p.source = source;

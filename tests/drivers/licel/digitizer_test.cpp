@@ -251,6 +251,94 @@ TEST(LicelDigitizer, SetsRangeAndDiscriminatorOnTheRecorderItReadsDespiteAppende
         << st.error().message;
 }
 
+// A station's channels on two recorders: 532 nm analog and photon counting on TR0, 355 nm
+// photon counting (cross-polarised) on TR1. One acquisition starts both recorders together
+// (SELECT 0,1, MCLEAR, MSTART) and returns every channel with what it is.
+TEST(LicelDigitizer, ThreeChannelsOnTwoRecordersAreAcquiredTogether) {
+    ServerProcess server({"--time-scale", "0", "--s0-um", "1000", "--fiber-z-um", "2500", "--seed",
+                          "5", "--recorder", "0,1", "--adc-bits", "16"});
+    LicelSettings s = settings_for(server.port());
+    LicelChannel an532;
+    an532.recorder = 0;
+    an532.photon_counting = false;
+    an532.input_range_mv = 100.0;
+    an532.pmt_voltage_v = 850;
+    LicelChannel pc532 = an532;
+    pc532.photon_counting = true;
+    pc532.discriminator = 8;
+    LicelChannel pc355;
+    pc355.recorder = 1;
+    pc355.wavelength_nm = 355.0;
+    pc355.polarisation = 's';
+    pc355.name = "355s";
+    s.channels = {an532, pc532, pc355};
+    LicelDigitizer d(s, run_inline());
+    ASSERT_TRUE(open_sync(d).ok());
+    auto f = acquire_async(d, 3000);
+    auto r = wait(f);
+    ASSERT_TRUE(r.ok()) << r.error().describe();
+    const AcquiredProfile& p = r.value();
+    EXPECT_EQ(p.source, "licel 127.0.0.1:" + std::to_string(server.port()) + " TR0+TR1");
+    ASSERT_EQ(p.channels.size(), 3U);
+    EXPECT_EQ(p.channels[0].name, "532o-an-TR0");
+    EXPECT_EQ(p.channels[1].name, "532o-pc-TR0");
+    EXPECT_EQ(p.channels[2].name, "355s");
+    EXPECT_FALSE(p.channels[0].photon_counting);
+    EXPECT_EQ(p.channels[0].adc_bits, 16U);  // as the recorder reported it
+    EXPECT_EQ(p.channels[0].input_range_mv, 100.0);
+    EXPECT_EQ(p.channels[0].pmt_voltage_v, 850U);
+    EXPECT_EQ(p.channels[1].discriminator, 8);
+    EXPECT_EQ(p.channels[2].recorder, 1U);
+    EXPECT_EQ(p.channels[2].polarisation, 's');
+    EXPECT_DOUBLE_EQ(p.channels[2].wavelength_nm, 355.0);
+    for (const auto& c : p.channels) {
+        EXPECT_EQ(c.shots, 3000U) << c.name;
+        EXPECT_EQ(c.values.size(), 4096U) << c.name;
+    }
+    // Each recorder's data are its simulator's: TR0 with the seed, TR1 with seed + 10^6.
+    AcquiredProfile tr0;
+    tr0.channels = {p.channels[0], p.channels[1]};
+    tr0.analog_mv = p.channels[0].values;
+    tr0.photon_counts = p.channels[1].values;
+    tr0.shots = 3000;
+    expect_matches_simulator(tr0, simulator_profile(1000.0, 2500.0, 5, 3000, 16));
+    const AcquiredProfile tr1 = simulator_profile(1000.0, 2500.0, 5 + 1'000'000, 3000, 16);
+    EXPECT_EQ(p.channels[2].values, tr1.photon_counts);
+    // The single-channel views are the first channel of each kind.
+    EXPECT_EQ(p.analog_mv, p.channels[0].values);
+    EXPECT_EQ(p.photon_counts, p.channels[1].values);
+}
+
+TEST(LicelDigitizer, ChannelListsAreCheckedByName) {
+    const auto message_of = [](LicelSettings s) -> std::string {
+        try {
+            LicelDigitizer d(std::move(s), run_inline());
+        } catch (const std::invalid_argument& e) {
+            return e.what();
+        }
+        return "";
+    };
+    LicelSettings s = settings_for(2055);
+    LicelChannel a;
+    a.photon_counting = false;
+    LicelChannel b = a;
+    s.channels = {a, b};  // the same analog input twice
+    EXPECT_NE(message_of(s).find("licel.channel[1].recorder"), std::string::npos) << message_of(s);
+    b.memory = 'B';
+    b.input_range_mv = 20.0;  // another memory, but the recorder has one input range
+    s.channels = {a, b};
+    EXPECT_NE(message_of(s).find("licel.channel[1].input_range_mv"), std::string::npos);
+    b.input_range_mv = a.input_range_mv;
+    b.name = "dup";
+    a.name = "dup";
+    s.channels = {a, b};
+    EXPECT_NE(message_of(s).find("licel.channel.name"), std::string::npos);
+    a.name = "a";
+    a.polarisation = 'x';
+    s.channels = {a};
+    EXPECT_NE(message_of(s).find("licel.channel[0].polarisation"), std::string::npos);
+}
+
 // Collects what push mode delivers: profiles, then the one error that ends it.
 class PushFrames {
   public:

@@ -27,6 +27,25 @@ struct AcquisitionRequest {
     std::chrono::milliseconds timeout{60000};
 };
 
+// One recorded channel: what it is (as configured and as the recorder reports it) and its
+// data. Every driver fills AcquiredProfile::channels, so that a record holds every channel
+// an instrument has (several wavelengths, analog and photon counting, polarisations).
+struct ChannelProfile {
+    std::string name;              // unique within the instrument, e.g. "532o-pc"
+    unsigned recorder = 0;         // transient recorder number (0..15)
+    char memory = 'A';             // recorder memory, 'A'..'D'
+    bool photon_counting = false;  // else analog
+    double wavelength_nm = 0.0;    // detection wavelength
+    char polarisation = 'o';       // o none, p parallel, s perpendicular, r/l circular
+    unsigned pmt_voltage_v = 0;    // detector high voltage, 0 if unknown
+    int discriminator = -1;        // photon counting: level 0..63, -1 unknown
+    double input_range_mv = 0.0;   // analog full scale
+    unsigned adc_bits = 0;         // analog: the recorder's ADC bits as it reported them
+    std::uint32_t shots = 0;
+    // Photon counting: counts per bin summed over the shots. Analog: mean mV per shot.
+    std::vector<double> values;
+};
+
 struct AcquiredProfile {
     // Photon counts per range bin, summed over all shots (empty if no counting channel).
     std::vector<double> photon_counts;
@@ -39,6 +58,9 @@ struct AcquiredProfile {
     std::chrono::system_clock::time_point start;  // first and last shot
     std::chrono::system_clock::time_point end;
     std::string source;  // "licel 10.0.0.2:2055 TR0", "sim"
+    // Every channel recorded, in the configured order. photon_counts and analog_mv above are
+    // copies of the first photon-counting and the first analog channel.
+    std::vector<ChannelProfile> channels;
 };
 
 struct DigitizerStatus {

@@ -32,8 +32,25 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace lidar::drivers::licel {
+
+// One channel of a multi-channel instrument: an input of a transient recorder.
+struct LicelChannel {
+    std::string name;       // unique; empty: "<wavelength><polarisation>-<pc|an>-TR<recorder>"
+    unsigned recorder = 0;  // 0..15
+    char memory = 'A';      // 'A'..'D'
+    bool photon_counting = true;
+    double wavelength_nm = 532.0;  // (100, 20000) nm
+    char polarisation = 'o';       // o, p, s, r or l
+    unsigned pmt_voltage_v = 0;    // recorded in the files; 0..3000 V
+    // Photon counting: the discriminator level, set at open() when >= 0 (-1: as set).
+    int discriminator = -1;
+    bool threshold_high = false;
+    // Analog: the recorder's input range, set at open(): 500, 100 or 20 mV.
+    double input_range_mv = 500.0;
+};
 
 struct LicelSettings {
     std::string host;                // controller address or name; required
@@ -52,12 +69,19 @@ struct LicelSettings {
     // or the high (damped) threshold range; -1 leaves the recorder as it is set.
     int discriminator = -1;
     bool threshold_high = false;
+    // The channels read, in this order, on one or more recorders. Empty: the channels of
+    // `recorder` that `analog` and `photon_counting` choose, with input_range_mv,
+    // discriminator, threshold_high, memory and wavelength_nm above. A recorder's analog
+    // channels share its input range and its photon-counting channels its discriminator.
+    std::vector<LicelChannel> channels;
     std::chrono::milliseconds connect_timeout{3000};  // > 0
     std::chrono::milliseconds read_timeout{2000};     // each reply and data block, > 0
     std::chrono::milliseconds poll_period{50};        // STAT? interval while armed, > 0
 
     // Throws std::invalid_argument("licel.<field> = <value>: must be <allowed>").
     void validate() const;
+    // `channels`, or the channels the single-recorder keys describe; names filled in.
+    [[nodiscard]] std::vector<LicelChannel> effective_channels() const;
 };
 
 // What TRTYPE? said at the last open().
