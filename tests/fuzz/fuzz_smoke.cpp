@@ -84,9 +84,19 @@ std::vector<std::string> licel_file_seeds() {
 std::vector<std::string> licel_reply_seeds() {
     return {"Shots 1234 Armed", "Shots 40000 MemB",
             "TRTYPE ADC Bits 16 PC Bits 8 FIFOLength 32768 binwidth 3.75 ID 12 HWCAP 0x3F", "LSW",
-            "PHO", "executed", "SELECT 0 failed",
+            "PHO", "executed", "SELECT 0 failed", "RANGE set to -100mV dbg=1", "CAP TR PMT",
+            "MPUSH 150  0 16000 LSW A  0 16000 MSW A  0 16000 PC A", "MPUSH 5000 3 10 PHM B",
             // Data words: LSW, MSW, PHM of 2 bins each (16-bit layout, PHM present).
             std::string("\x03\x10\xff\xff\x00\x10\x34\xe1\x00\x01\x00\x00", 12)};
+}
+
+// targets.hpp: a layout byte (two datasets), their words (2 + 1, 2 + 2), then a frame.
+std::vector<std::string> licel_push_seeds() {
+    const std::string frame(
+        "\x01\x01\x02\xff\xff\x10\x00\x00\x00\x98\x00\x00\x00\x07\x00"
+        "\x09\x00\x98\x00\x00\x00\x01\x02\x03\x04\x05\x06",
+        27);
+    return {frame, std::string("\x00\x00\xff\xff\x00\x00\x00\x00\x02\x00\x00\x00\x00\x00", 14)};
 }
 
 // lidar-sim-stage requests (targets.hpp: a mode byte, then length-prefixed frames). The
@@ -245,6 +255,7 @@ int main(int argc, char** argv) {
         {"config_text", lidar::fuzz::config_text, config_seeds, 20000},
         {"licel_file", lidar::fuzz::licel_file, licel_file_seeds, 100000},
         {"licel_replies", lidar::fuzz::licel_replies, licel_reply_seeds, 200000},
+        {"licel_push", lidar::fuzz::licel_push, licel_push_seeds, 100000},
         {"modbus_request", lidar::fuzz::modbus_request, modbus_seeds, 100000},
         {"tic_replies", lidar::fuzz::tic_replies, tic_seeds, 100000},
     };

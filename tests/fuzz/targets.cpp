@@ -315,6 +315,18 @@ int licel_replies(const std::uint8_t* data, std::size_t size) {
     }
     if (const auto d = licel::parse_dataset(s))
         require(licel::parse_dataset(licel::dataset_name(*d)) == d, "licel: dataset name");
+    (void)licel::expect_reply(s, "RANGE 1", "set to -100mV");
+    if (const auto caps = licel::parse_capabilities(s))
+        require(s.find("CAP") != std::string_view::npos, "licel: capabilities without CAP");
+    // An MPUSH command the server accepts is written back by the client's encoder into one
+    // that reads the same.
+    if (const auto r = licel::parse_mpush_command(s)) {
+        require(!r->datasets.empty() && r->datasets.size() <= licel::kMaxPushDatasets,
+                "licel: an MPUSH request without datasets or with too many");
+        const auto back = licel::parse_mpush_command(without_crlf(licel::mpush_command(r.value())));
+        require(back && back->shots == r->shots && back->datasets == r->datasets,
+                "licel: an MPUSH command does not read back");
+    }
 
     // The bytes as data blocks: LSW, MSW and (when bit 0 of the first byte says so) PHM of
     // equal length; bit 1 picks the 16-bit layout.
@@ -354,6 +366,56 @@ int licel_replies(const std::uint8_t* data, std::size_t size) {
         licel::combine_photon(l2, phm.empty() ? std::span<const std::uint16_t>() : p2);
     require(photon_again && photon_again.value() == photon.value(),
             "licel: photon counts do not read back");
+    return 0;
+}
+
+// Push frames: the first byte gives the number of datasets (1..4) and each dataset's words
+// come from the next bytes (2..65); the rest is the frame. parse_push_frame accepts exactly
+// the frames of the layout's length that start with their delimiter, and what it accepts
+// encodes back to the same bytes. The same bytes as squared-data words split and combine
+// back.
+int licel_push(const std::uint8_t* data, std::size_t size) {
+    namespace licel = drivers::licel::protocol;
+    if (size < 2) return 0;
+    Input in(data, size);
+    const std::size_t n = 1 + (in.byte() & 3U);
+    std::vector<licel::PushDataset> layout;
+    for (std::size_t i = 0; i < n; ++i)
+        layout.push_back({0, 2U + (in.byte() & 63U), licel::Dataset::photon, 'A'});
+    const std::span<const std::uint8_t> frame(data + std::min(size, 1 + n),
+                                              size - std::min(size, 1 + n));
+    const auto parsed = licel::parse_push_frame(frame, layout);
+    const bool fits = frame.size() == licel::push_frame_bytes(layout) && frame.size() >= 2 &&
+                      frame[0] == 0xFF && frame[1] == 0xFF;
+    require(parsed.ok() == fits, "licel: a push frame accepted or refused for the wrong reason");
+    if (parsed) {
+        std::vector<std::uint8_t> back;
+        licel::append_push_frame(parsed.value(), back);
+        require(std::equal(back.begin(), back.end(), frame.begin(), frame.end()),
+                "licel: a push frame does not encode back");
+        for (const auto w : parsed->shot_words)
+            require(licel::push_shots(w) <= 0xFFFFu, "licel: push shots out of range");
+    }
+    const auto words = licel::decode_words(frame.first(frame.size() & ~std::size_t{1}));
+    if (!words || words->empty()) return 0;
+    const std::size_t third = words->size() / 3;
+    const std::vector<std::vector<std::uint16_t>> parts{
+        std::vector<std::uint16_t>(words->begin(), words->begin() + static_cast<long>(third)),
+        std::vector<std::uint16_t>(words->begin() + static_cast<long>(third),
+                                   words->begin() + static_cast<long>(2 * third)),
+        std::vector<std::uint16_t>(words->begin() + static_cast<long>(2 * third),
+                                   words->begin() + static_cast<long>(3 * third))};
+    const auto squares = licel::combine_squared(parts);
+    require(squares.ok(), "licel: squared blocks of one length refused");
+    std::vector<std::vector<std::uint16_t>> again;
+    licel::split_squared(squares.value(), 3, again);
+    require(again == parts, "licel: squared data do not read back");
+    const std::uint32_t shots = words->front();
+    for (std::size_t i = 0; i < squares->size(); ++i) {
+        const double e = licel::standard_error(static_cast<double>(parts[0][i]),
+                                               static_cast<double>(squares.value()[i]), shots);
+        require(std::isfinite(e) && e >= 0.0, "licel: a standard error that is not a number >= 0");
+    }
     return 0;
 }
 

@@ -14,6 +14,7 @@ int proto_message(const std::uint8_t* data, std::size_t size);
 int config_text(const std::uint8_t* data, std::size_t size);
 int licel_file(const std::uint8_t* data, std::size_t size);
 int licel_replies(const std::uint8_t* data, std::size_t size);
+int licel_push(const std::uint8_t* data, std::size_t size);
 // Byte 0 picks the emulated product (bits 0-1) and RTU or TCP framing (bit 2); then
 // frames follow, each as one length byte and that many bytes of ADU.
 int modbus_request(const std::uint8_t* data, std::size_t size);
