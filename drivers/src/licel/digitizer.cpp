@@ -200,21 +200,8 @@ void LicelDigitizer::acquire(const AcquisitionRequest& request, ProfileHandler d
     std::uint64_t gen = 0;
     {
         std::lock_guard lock(d.mutex);
-        if (d.open_done || d.acquire_done || d.push_frame) {
-            refusal = make_error(errc::busy, d.source + ": another operation is running");
-        } else if (d.state == DeviceState::error) {
-            refusal = make_error(errc::faulted, d.source + ": in its error state" +
-                                                    (d.fault ? " (" + d.fault->message + ")" : "") +
-                                                    "; open() again");
-        } else if (d.state != DeviceState::active) {
-            refusal = make_error(errc::not_open, d.source + ": not open");
-        } else if (request.shots < protocol::kMinShots || request.shots > protocol::kMaxShots) {
-            refusal = make_error(licel_errc::shots_out_of_range,
-                                 d.source + ": " + std::to_string(request.shots) +
-                                     " shots requested; a recorder sums 2 .. 65534 shots");
-        } else if (request.timeout.count() <= 0) {
-            refusal = make_error(errc::invalid_argument, d.source + ": timeout must be > 0 ms");
-        } else {
+        refusal = d.refuse_start(request.shots, request.timeout);
+        if (!refusal) {
             d.acquire_done = std::move(done);
             d.acquiring = true;
             d.cancel_requested = false;

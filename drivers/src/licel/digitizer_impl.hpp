@@ -132,6 +132,28 @@ struct LicelDigitizer::Impl {
         if (h) post([h = std::move(h), r = std::move(r)]() mutable { h(std::move(r)); });
     }
 
+    // Caller holds `mutex`. Why an acquisition or push mode of `shots` shots cannot start
+    // now, or nothing.
+    std::optional<Error> refuse_start(std::uint32_t shots,
+                                      std::chrono::milliseconds timeout) const {
+        if (open_done || acquire_done || push_frame)
+            return make_error(errc::busy, source + ": another operation is running");
+        if (state == DeviceState::error) {
+            return make_error(errc::faulted, source + ": in its error state" +
+                                                 (fault ? " (" + fault->message + ")" : "") +
+                                                 "; open() again");
+        }
+        if (state != DeviceState::active) return make_error(errc::not_open, source + ": not open");
+        if (shots < protocol::kMinShots || shots > protocol::kMaxShots) {
+            return make_error(licel_errc::shots_out_of_range,
+                              source + ": " + std::to_string(shots) +
+                                  " shots requested; a recorder sums 2 .. 65534 shots");
+        }
+        if (timeout.count() <= 0)
+            return make_error(errc::invalid_argument, source + ": timeout must be > 0 ms");
+        return std::nullopt;
+    }
+
     bool alive(std::uint64_t gen) {
         std::lock_guard lock(mutex);
         return gen == generation;

@@ -200,18 +200,8 @@ void LicelDigitizer::start_push(std::uint32_t shots, std::chrono::milliseconds f
     std::uint64_t gen = 0;
     {
         std::lock_guard lock(d.mutex);
-        if (d.open_done || d.acquire_done || d.push_frame) {
-            refusal = make_error(errc::busy, d.source + ": another operation is running");
-        } else if (d.state != DeviceState::active) {
-            refusal = make_error(d.state == DeviceState::error ? errc::faulted : errc::not_open,
-                                 d.source + ": not open");
-        } else if (shots < protocol::kMinShots || shots > protocol::kMaxShots) {
-            refusal = make_error(licel_errc::shots_out_of_range,
-                                 d.source + ": " + std::to_string(shots) +
-                                     " shots requested; a recorder sums 2 .. 65534 shots");
-        } else if (frame_timeout.count() <= 0) {
-            refusal = make_error(errc::invalid_argument, d.source + ": timeout must be > 0 ms");
-        } else {
+        refusal = d.refuse_start(shots, frame_timeout);
+        if (!refusal) {
             d.push_frame = std::move(frame);
             d.acquiring = true;
             d.push_stop = false;

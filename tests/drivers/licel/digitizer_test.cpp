@@ -44,6 +44,16 @@ LicelSettings settings_for(std::uint16_t port) {
     return s;
 }
 
+// The message a driver built with these settings throws, "" when it accepts them.
+std::string settings_error(LicelSettings s) {
+    try {
+        LicelDigitizer d(std::move(s), run_inline());
+    } catch (const std::invalid_argument& e) {
+        return e.what();
+    }
+    return "";
+}
+
 // The profile the server's simulated digitizer makes for its first acquisition.
 AcquiredProfile simulator_profile(double s0_um, double z_um, std::uint64_t seed,
                                   std::uint32_t shots, unsigned adc_bits) {
@@ -310,33 +320,26 @@ TEST(LicelDigitizer, ThreeChannelsOnTwoRecordersAreAcquiredTogether) {
 }
 
 TEST(LicelDigitizer, ChannelListsAreCheckedByName) {
-    const auto message_of = [](LicelSettings s) -> std::string {
-        try {
-            LicelDigitizer d(std::move(s), run_inline());
-        } catch (const std::invalid_argument& e) {
-            return e.what();
-        }
-        return "";
-    };
     LicelSettings s = settings_for(2055);
     LicelChannel a;
     a.photon_counting = false;
     LicelChannel b = a;
     s.channels = {a, b};  // the same analog input twice
-    EXPECT_NE(message_of(s).find("licel.channel[1].recorder"), std::string::npos) << message_of(s);
+    EXPECT_NE(settings_error(s).find("licel.channel[1].recorder"), std::string::npos)
+        << settings_error(s);
     b.memory = 'B';
     b.input_range_mv = 20.0;  // another memory, but the recorder has one input range
     s.channels = {a, b};
-    EXPECT_NE(message_of(s).find("licel.channel[1].input_range_mv"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.channel[1].input_range_mv"), std::string::npos);
     b.input_range_mv = a.input_range_mv;
     b.name = "dup";
     a.name = "dup";
     s.channels = {a, b};
-    EXPECT_NE(message_of(s).find("licel.channel.name"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.channel.name"), std::string::npos);
     a.name = "a";
     a.polarisation = 'x';
     s.channels = {a};
-    EXPECT_NE(message_of(s).find("licel.channel[0].polarisation"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.channel[0].polarisation"), std::string::npos);
 }
 
 // Collects what push mode delivers: profiles, then the one error that ends it.
@@ -517,41 +520,33 @@ TEST(LicelDigitizer, RequestsBeforeOpenAndOutOfRangeShots) {
 }
 
 TEST(LicelDigitizer, SettingsAreValidatedByName) {
-    const auto message_of = [](LicelSettings s) -> std::string {
-        try {
-            LicelDigitizer d(std::move(s), run_inline());
-        } catch (const std::invalid_argument& e) {
-            return e.what();
-        }
-        return "";
-    };
     LicelSettings good = settings_for(2055);
     LicelSettings s = good;
     s.host.clear();
-    EXPECT_NE(message_of(s).find("licel.host"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.host"), std::string::npos);
     s = good;
     s.bins = 0;
-    EXPECT_NE(message_of(s).find("licel.bins"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.bins"), std::string::npos);
     s = good;
     s.input_range_mv = 50.0;
-    EXPECT_NE(message_of(s).find("licel.input_range_mv"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.input_range_mv"), std::string::npos);
     s = good;
     s.discriminator = 64;
-    EXPECT_NE(message_of(s).find("licel.discriminator"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.discriminator"), std::string::npos);
     s = good;
     s.adc_bits = 14;
-    EXPECT_NE(message_of(s).find("licel.adc_bits"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.adc_bits"), std::string::npos);
     s = good;
     s.analog = false;
     s.photon_counting = false;
-    EXPECT_NE(message_of(s).find("licel.analog"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.analog"), std::string::npos);
     s = good;
     s.read_timeout = 0ms;
-    EXPECT_NE(message_of(s).find("licel.read_timeout"), std::string::npos);
+    EXPECT_NE(settings_error(s).find("licel.read_timeout"), std::string::npos);
     s = good;
     s.memory = 'C';
-    EXPECT_NE(message_of(s).find("licel.memory"), std::string::npos);
-    EXPECT_EQ(message_of(good), "");
+    EXPECT_NE(settings_error(s).find("licel.memory"), std::string::npos);
+    EXPECT_EQ(settings_error(good), "");
 }
 
 }  // namespace
