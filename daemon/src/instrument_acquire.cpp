@@ -2,9 +2,9 @@
 #include <filesystem>
 #include <numeric>
 
+#include "instrument_internal.hpp"
 #include "licel_file.hpp"
 #include "time_text.hpp"
-#include "instrument_internal.hpp"
 
 namespace lidar::daemon {
 
@@ -19,7 +19,6 @@ void Instrument::write_on_disk(std::string what, std::string key, std::size_t by
     job.then = std::move(then);
     disk_.submit(std::move(job));
 }
-
 
 // Starts the train if it does not run (the trigger refuses when not armed or inhibited),
 // acquires `shots`, and records the profile when asked.
@@ -42,13 +41,27 @@ void Instrument::run_acquisition(
     req.shots = shots;
     req.timeout = std::chrono::milliseconds(
         static_cast<std::int64_t>(1000.0 * (cfg_.acquisition.timeout_margin * seconds + 5.0)));
-    dev_->digitizer->acquire(req, [this, record,
+    dev_->digitizer->acquire(req, [this, record, rate,
                                    done](drivers::Result<drivers::AcquiredProfile> p) {
         if (p && record && cfg_.acquisition.record) {
             LicelFileMetadata meta;
-            meta.repetition_rate_hz = cfg_.acquisition.rate_hz;
-            // The file holds raw ADC sums: the writer needs the recorder's range and bits.
-            if (dev_->recorder.analog_input_range_mv) {
+            // The laser's rate as it fired, not the configured one.
+            meta.repetition_rate_hz = rate;
+            // The file holds raw ADC sums: the writer needs the recorder's range and bits,
+            // as the recorder reported them with the profile when the driver says so.
+            const drivers::ChannelProfile* analog = nullptr;
+            for (const auto& ch : p.value().channels) {
+                if (!ch.photon_counting) {
+                    analog = &ch;
+                    break;
+                }
+            }
+            if (!p.value().channels.empty()) meta.recorder = p.value().channels.front().recorder;
+            if (analog != nullptr && analog->adc_bits != 0) {
+                meta.analog_input_range_mv = analog->input_range_mv;
+                meta.adc_bits = analog->adc_bits;
+                meta.recorder = analog->recorder;
+            } else if (dev_->recorder.analog_input_range_mv) {
                 meta.analog_input_range_mv = *dev_->recorder.analog_input_range_mv;
                 if (dev_->recorder.adc_bits != 0) meta.adc_bits = dev_->recorder.adc_bits;
             } else if (const auto* a = std::get_if<model::AnalogDetector>(&cfg_.scene.detector())) {
@@ -73,13 +86,14 @@ void Instrument::run_acquisition(
                 std::filesystem::create_directories(store_.dir() / "profiles");
                 *written = write_licel_file(store_.dir() / "profiles", *profile, meta).string();
             };
-            write_on_disk("recording the profile of " + iso_time(profile->start), "",
-                          profile_bytes(*profile), std::move(write),
-                          [this, written, done, p = std::move(p)](DiskWriter::Outcome failed) mutable {
-                              last_profile_file_ = failed ? "" : *written;
-                              last_profile_error_ = failed.value_or("");
-                              done(std::move(p));
-                          });
+            write_on_disk(
+                "recording the profile of " + iso_time(profile->start), "", profile_bytes(*profile),
+                std::move(write),
+                [this, written, done, p = std::move(p)](DiskWriter::Outcome failed) mutable {
+                    last_profile_file_ = failed ? "" : *written;
+                    last_profile_error_ = failed.value_or("");
+                    done(std::move(p));
+                });
             return;
         }
         last_profile_file_.clear();
