@@ -206,31 +206,18 @@ class Server {
         for (auto& r : recorders_) r->sim->close();
     }
 
+    // The command port: one session per client.
     asio::awaitable<void> accept(tcp::acceptor& acceptor) {
-        for (;;) {
-            error_code ec;
-            tcp::socket socket =
-                co_await acceptor.async_accept(asio::redirect_error(asio::use_awaitable, ec));
-            if (ec) {
-                if (ec == asio::error::operation_aborted) co_return;
-                continue;
-            }
-            socket.set_option(tcp::no_delay(true), ec);
+        co_await accept_each(acceptor, [this](tcp::socket socket) {
             asio::co_spawn(io_, session(std::move(socket)), asio::detached);
-        }
+        });
     }
 
+    // The push port: every client receives the frames.
     asio::awaitable<void> accept_push(tcp::acceptor& acceptor) {
-        for (;;) {
-            error_code ec;
-            tcp::socket socket =
-                co_await acceptor.async_accept(asio::redirect_error(asio::use_awaitable, ec));
-            if (ec) {
-                if (ec == asio::error::operation_aborted) co_return;
-                continue;
-            }
+        co_await accept_each(acceptor, [this](tcp::socket socket) {
             push_clients_.push_back(std::make_shared<PushClient>(std::move(socket)));
-        }
+        });
     }
 
   private:
@@ -262,6 +249,22 @@ class Server {
             co_await asio::async_write(socket, asio::buffer(reply),
                                        asio::redirect_error(asio::use_awaitable, ec));
             if (ec) co_return;
+        }
+    }
+
+    // Accepts until the acceptor closes; each connection (TCP_NODELAY) goes to `take`.
+    template <class Take>
+    asio::awaitable<void> accept_each(tcp::acceptor& acceptor, Take take) {
+        for (;;) {
+            error_code ec;
+            tcp::socket socket =
+                co_await acceptor.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+            if (ec) {
+                if (ec == asio::error::operation_aborted) co_return;
+                continue;
+            }
+            socket.set_option(tcp::no_delay(true), ec);
+            take(std::move(socket));
         }
     }
 
