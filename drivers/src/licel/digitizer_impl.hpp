@@ -209,11 +209,11 @@ struct LicelDigitizer::Impl {
         return make_error(errc::disconnected, source + ": " + what + ": " + ec.message());
     }
 
-    // I/O thread. Sends one command and reads its one-line reply (without CR LF).
-    asio::awaitable<Result<std::string>> transact(std::string command, std::uint64_t gen) {
-        const std::string name = strip_terminator(command);
+    // I/O thread. Sends one command with the read deadline armed (left armed for the
+    // reply); the error, or nothing. Bytes nobody asked for mean the stream is out of step.
+    asio::awaitable<std::optional<Error>> send(const std::string& command, const std::string& name,
+                                               std::uint64_t gen) {
         if (!rx.empty()) {
-            // Bytes nobody asked for: the stream is out of step with the commands.
             co_return make_error(errc::protocol, source + ": " + std::to_string(rx.size()) +
                                                      " unexpected bytes before '" + name + "'");
         }
@@ -225,6 +225,14 @@ struct LicelDigitizer::Impl {
             disarm_deadline();
             co_return io_error(ec, "sending '" + name + "'", gen);
         }
+        co_return std::nullopt;
+    }
+
+    // I/O thread. Sends one command and reads its one-line reply (without CR LF).
+    asio::awaitable<Result<std::string>> transact(std::string command, std::uint64_t gen) {
+        const std::string name = strip_terminator(command);
+        if (auto failed = co_await send(command, name, gen)) co_return *failed;
+        error_code ec;
         // Choice: a reply ends at LF, with or without the CR before it (Licel's library also
         // ends one at a lone CR, which cannot be told from a CR LF split across two
         // segments without waiting; no controller is known to send one).
@@ -263,18 +271,8 @@ struct LicelDigitizer::Impl {
                                                                    std::uint64_t gen) {
         const std::string command = protocol::data_command(recorder, words, dataset, memory);
         const std::string name = strip_terminator(command);
-        if (!rx.empty()) {
-            co_return make_error(errc::protocol, source + ": " + std::to_string(rx.size()) +
-                                                     " unexpected bytes before '" + name + "'");
-        }
+        if (auto failed = co_await send(command, name, gen)) co_return *failed;
         error_code ec;
-        arm_deadline(settings.read_timeout);
-        co_await asio::async_write(socket, asio::buffer(command),
-                                   asio::redirect_error(asio::use_awaitable, ec));
-        if (ec) {
-            disarm_deadline();
-            co_return io_error(ec, "sending '" + name + "'", gen);
-        }
         std::vector<std::uint8_t> bytes(2 * static_cast<std::size_t>(words));
         const std::size_t got = co_await asio::async_read(
             socket, asio::buffer(bytes), asio::redirect_error(asio::use_awaitable, ec));
