@@ -356,9 +356,14 @@ FocusFit fit_focus(const FocusInstrument& inst, std::span<const Profile> profile
     out.p_value = out.dof > 0.0 ? boost::math::gamma_q(0.5 * out.dof, 0.5 * chi2) : 0.0;
     out.crb_sigma_um = info > 0.0 ? 1.0 / std::sqrt(info) : inf;
     out.sigma_um = out.crb_sigma_um * std::sqrt(std::max(1.0, out.chi2_dof));
+    out.window_bins = bins;
     for (std::size_t k = 0; k < K; ++k) {
         out.profiles[k].q_m = q_of(k, s_hat);
         out.profiles[k].scale = a_fit[k];
+        std::vector<double>& e = out.profiles[k].expected;
+        e.resize(J);
+        for (std::size_t j = 0; j < J; ++j)
+            e[j] = nuisances.lambda_at(h_centre, k, j);
     }
 
     // Verdicts, the most fundamental first.

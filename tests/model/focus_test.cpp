@@ -1,6 +1,7 @@
 // The focus estimator: its forward model against direct quadrature, its Fisher
 // information against a dense inverse, recovery of s0 from simulated profiles, and the
 // verdicts that stop a wrong number from being used.
+#include <algorithm>
 #include "lidar/model/focus.hpp"
 
 #include <gtest/gtest.h>
@@ -189,6 +190,53 @@ TEST(Focus, NoiseFreeProfilesGiveTheTruth) {
         EXPECT_LT(fit.chi2, 1e-3 * fit.dof);  // no noise: the model reproduces the data
         EXPECT_NEAR(fit.crb_sigma_um, crb, 0.05 * crb);
     }
+}
+
+TEST(Focus, TheFittedModelsExpectationIsWhatTheFitCompares) {
+    // What the web page plots beside the measured profiles: the model at the fit, in the
+    // recorded units, bin by bin over the fit window. Noise-free data: the model reproduces
+    // them (to the aligned model's own approximation in the nearest bin).
+    const SignalScene scene = SignalScene::reference();
+    const double s0 = 321.0;
+    std::vector<double> pos;
+    for (const double p : kPositions) pos.push_back(p + s0);
+    {
+        const auto profiles = profiles_of(scene, s0, pos, +1, 0);
+        const FocusFit fit = fit_focus(FocusInstrument::of(scene), profiles);
+        ASSERT_EQ(fit.window_bins.size(), fit.fit_bins);
+        ASSERT_GT(fit.fit_bins, 10U);
+        EXPECT_TRUE(std::is_sorted(fit.window_bins.begin(), fit.window_bins.end()));
+        ASSERT_EQ(fit.profiles.size(), profiles.size());
+        for (std::size_t k = 0; k < profiles.size(); ++k) {
+            ASSERT_EQ(fit.profiles[k].expected.size(), fit.fit_bins);
+            std::vector<double> rel;
+            for (std::size_t j = 0; j < fit.fit_bins; ++j) {
+                const double y = profiles[k].values[fit.window_bins[j]];
+                rel.push_back(std::abs(fit.profiles[k].expected[j] - y) / std::max(y, 1.0));
+            }
+            std::sort(rel.begin(), rel.end());
+            EXPECT_LT(rel[rel.size() / 2], 1e-4) << "profile " << k;
+            EXPECT_LT(rel.back(), 0.1) << "profile " << k;
+        }
+    }
+    // Noisy data: the Pearson chi-square of data against these expectations, over the bins
+    // the fit's goodness of fit counts (signal of at least 5 counts above the background in
+    // every profile), is the fit's own chi2.
+    const auto profiles = profiles_of(scene, s0, pos, +1, 7);
+    const FocusFit fit = fit_focus(FocusInstrument::of(scene), profiles);
+    double chi2 = 0.0;
+    for (std::size_t j = 0; j < fit.fit_bins; ++j) {
+        bool enough = true;
+        double c = 0.0;
+        for (std::size_t k = 0; k < profiles.size(); ++k) {
+            const double e = fit.profiles[k].expected[j];
+            const double y = profiles[k].values[fit.window_bins[j]];
+            if (e - fit.profiles[k].background < 5.0) enough = false;
+            c += (y - e) * (y - e) / e;
+        }
+        if (enough) chi2 += c;
+    }
+    EXPECT_NEAR(chi2, fit.chi2, 0.02 * fit.chi2);
 }
 
 TEST(Focus, RecoversS0FromNoisyProfilesWithinItsSigma) {

@@ -109,6 +109,10 @@ struct FocusProfileFit {
     double background = 0.0;  ///< b_k per bin, in the profile's units
     double background_sigma = 0.0;
     std::size_t saturated_bins = 0;
+    /// The fitted model's expected recorded value (the profile's units, background and
+    /// detector response included) in each bin of the fit window (FocusFit::window_bins),
+    /// with the per-bin nuisances solved at the fitted s0: what to plot beside the data.
+    std::vector<double> expected;
 };
 
 struct FocusFit {
@@ -129,6 +133,8 @@ struct FocusFit {
     double lateral_score_z = 0.0;
     std::vector<FocusProfileFit> profiles;
     std::size_t fit_bins = 0;  ///< range bins in the fit window
+    /// The record's bin index of each bin in the fit window, increasing.
+    std::vector<std::size_t> window_bins;
     std::size_t objective_evaluations = 0;
     std::uint64_t eta_evaluations = 0;
 };

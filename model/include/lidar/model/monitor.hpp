@@ -73,6 +73,12 @@ class MisalignmentMonitor {
     [[nodiscard]] bool lateral_alarm() const noexcept { return lateral_alarm_; }
     [[nodiscard]] double drift_threshold_h() const noexcept { return h_drift_; }
     [[nodiscard]] double lateral_threshold_h() const noexcept { return h_lateral_; }
+    /// The CUSUM statistics now (in units of the fits' sigma): the upward and downward
+    /// focus-drift detectors and the lateral one. An alarm is raised when one reaches its
+    /// threshold.
+    [[nodiscard]] double drift_up_statistic() const noexcept { return up_; }
+    [[nodiscard]] double drift_down_statistic() const noexcept { return down_; }
+    [[nodiscard]] double lateral_statistic() const noexcept { return lateral_; }
 
     /// Stated probability of at least one false alarm of the focus-drift detector in an hour
     /// (Siegmund's run length, Poisson arrivals: 1 - exp(-rate)).
