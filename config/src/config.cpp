@@ -528,6 +528,43 @@ ApiConfig read_api(Section& top) {
     return a;
 }
 
+WebConfig read_web(Section& top, const ApiConfig& api) {
+    Section s = top.sub("web");
+    WebConfig w;
+    w.enabled = s.flag("enabled", w.enabled);
+    w.address = s.text("address", w.address);
+    w.port = s.integer_as<int>("port", w.port, 1, 65535);
+    w.allowed_origins = s.strings("allowed_origins", w.allowed_origins, 255);
+    for (std::size_t i = 0; i < w.allowed_origins.size(); ++i) {
+        // What a browser sends in Origin: scheme://host[:port], nothing after it.
+        const std::string& o = w.allowed_origins[i];
+        const auto scheme_end = o.find("://");
+        const std::string scheme = scheme_end == std::string::npos ? "" : o.substr(0, scheme_end);
+        const std::string rest = scheme_end == std::string::npos ? "" : o.substr(scheme_end + 3);
+        if ((scheme != "http" && scheme != "https") || rest.empty() ||
+            rest.find_first_of("/?#@ ") != std::string::npos) {
+            s.fail_key("allowed_origins",
+                       fmt::format("element {} \"{}\" is not an origin: scheme://host[:port] with "
+                                   "scheme http or https and no path (\"https://lidar.example.org\")",
+                                   i, o));
+        }
+    }
+    w.max_connections = s.integer_as<std::size_t>("max_connections", w.max_connections, 1, 4096);
+    w.max_connections_per_address = s.integer_as<std::size_t>(
+        "max_connections_per_address", w.max_connections_per_address, 1, 4096);
+    w.max_header_bytes = s.integer_as<std::size_t>("max_header_bytes", w.max_header_bytes, 1024,
+                                                   1 << 20, "bytes");
+    w.request_timeout_s =
+        s.number("request_timeout_s", w.request_timeout_s, closed(0.1, 3600.0, "s"));
+    s.finish();
+    if (w.enabled && w.address.empty()) s.fail_key("address", "must not be empty");
+    if (w.enabled && api.tcp_enabled && w.port == api.tcp_port && w.address == api.tcp_address)
+        s.fail_key("port", fmt::format("{} is api.tcp_port on the same address: give the web page "
+                                       "a port of its own",
+                                       w.port));
+    return w;
+}
+
 DigitizerConfig read_digitizer(Section& top, const model::SignalScene& scene) {
     Section s = top.sub("digitizer");
     DigitizerConfig d;
@@ -553,7 +590,7 @@ Config build(const toml::table& root, const Context& ctx) {
     Section top = make_section(ctx, &root, "", out, Origin{ctx.file(), 0, 0});
     top.allow({"receiver", "fiber", "beam", "laser", "sampling", "detector", "sky", "atmosphere",
                "stage", "trigger", "digitizer", "acquisition", "site", "calibration", "monitor", "alignment", "api",
-               "service", "logging", "sim"});
+               "web", "service", "logging", "sim"});
     top.finish();  // unknown sections first
 
     // The scene. Section origins by name, for the model's errors ("laser.wavelength").
@@ -637,6 +674,7 @@ Config build(const toml::table& root, const Context& ctx) {
     c.monitor = read_monitor(top);
     c.alignment = read_alignment(top, c.scene);
     c.api = read_api(top);
+    c.web = read_web(top, c.api);
 
     Section sv = top.sub("service");
     const std::string state_dir = sv.text("state_dir", c.state_dir.string());

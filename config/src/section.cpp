@@ -311,6 +311,30 @@ std::vector<std::uint16_t> Section::u16s(std::string_view key, std::vector<std::
     return v;
 }
 
+std::vector<std::string> Section::strings(std::string_view key, std::vector<std::string> def,
+                                          std::size_t max_length) {
+    std::vector<std::string> v = std::move(def);
+    if (const toml::node* n = impl_->find(key)) {
+        const auto* a = n->as_array();
+        if (a == nullptr) impl_->wrong_type(*n, key, "an array of strings");
+        v.clear();
+        for (std::size_t i = 0; i < a->size(); ++i) {
+            const toml::node& e = *a->get(i);
+            const std::string element = fmt::format("{}[{}]", key, i);
+            const auto* x = e.as_string();
+            if (x == nullptr) impl_->wrong_type(e, element, "a string");
+            if (x->get().size() > max_length)
+                impl_->out_of_range(e, element, fmt::format("{} characters", x->get().size()),
+                                    fmt::format("at most {} characters", max_length));
+            v.push_back(x->get());
+        }
+    }
+    toml::array out;
+    for (const auto& x : v) out.push_back(x);
+    impl_->out->insert_or_assign(key, std::move(out));
+    return v;
+}
+
 Section Section::sub(std::string_view key) {
     const toml::table* t = nullptr;
     Origin w = impl_->where;

@@ -78,17 +78,17 @@ NOT_QUANTITIES = {
     "record", "enabled", "journald", "tcp_enabled", "analog", "photon_counting", "can_home",
     "can_set_position", "position_input_registers", "ok", "trusted", "moving", "homing",
     "armed", "firing", "inhibited", "acquiring", "alarm", "raised", "null_move", "simulated",
-    "persisted", "cancelled", "busy", "inhibit_input", "output_active", "value", "realign",
+    "persisted", "cancelled", "busy", "available", "inhibit_input", "output_active", "value", "realign",
     # paths, texts and settings that are not numbers
     "unix_socket", "socket_mode", "socket_group", "tcp_address", "operator_token_file",
     "state_dir", "file", "file_error", "persist_error", "storage_error", "untrusted_reason",
     "message", "reason", "step", "what", "error", "fault", "source", "toml", "token", "note",
     "actuator", "name", "polarisation", "dark", "channel", "licel", "dataset", "config",
-    "channels", "out_dir", "overwrite",
+    "channels", "out_dir", "overwrite", "address", "allowed_origins", "unit",
     # objects and arrays that group fields
     "stage", "axes", "laser", "digitizer", "calibration", "calibrations", "monitor", "cusum",
     "thresholds", "events", "subscribed", "sim_truth", "mechanisms", "result", "alignment",
-    "rounds",
+    "rounds", "history", "positions", "values", "measured",
     # focus.align's verdicts
     "at_limit", "no_actuator",
     # API.md prose: the simulators' actions and fault names, error codes, a symbol

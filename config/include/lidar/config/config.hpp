@@ -158,6 +158,22 @@ struct ApiConfig {
     double tcp_idle_timeout_s = 300.0;
 };
 
+// [web]: the operator's web page and the API over WebSocket (docs/WEB.md). Off by default;
+// loopback unless configured. The operator token is api.operator_token_file's; a WebSocket
+// message is bounded by api.max_message_bytes and a session's queue as a TCP session's.
+struct WebConfig {
+    bool enabled = false;
+    std::string address = "127.0.0.1";
+    int port = 8080;
+    // Origins (scheme://host[:port]) a browser may open the WebSocket from, besides the
+    // page's own (the request's Host); a browser's request from any other is refused (403).
+    std::vector<std::string> allowed_origins;
+    std::size_t max_connections = 64;              // HTTP and WebSocket together
+    std::size_t max_connections_per_address = 32;
+    std::size_t max_header_bytes = 8192;           // request line and headers
+    double request_timeout_s = 10.0;               // a request begun must be complete by then
+};
+
 // [logging]
 struct LoggingConfig {
     std::string level = "info";  // trace, debug, info, warn, error
@@ -178,6 +194,7 @@ struct Config {
     MonitorConfig monitor;
     AlignmentConfig alignment;
     ApiConfig api;
+    WebConfig web;
     std::filesystem::path state_dir = "/var/lib/lidar-focusd";  // [service] state_dir
     LoggingConfig logging;
     // The back-ends' own top-level sections, in registry order.

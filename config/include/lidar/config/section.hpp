@@ -128,6 +128,9 @@ class Section {
     std::vector<double> numbers(std::string_view key, const Range& r, std::vector<double> def);
     std::vector<std::uint16_t> u16s(std::string_view key, std::vector<std::uint16_t> def,
                                     std::int64_t lo);
+    // An array of strings, each at most max_length characters (default `def` when absent).
+    std::vector<std::string> strings(std::string_view key, std::vector<std::string> def,
+                                     std::size_t max_length);
 
     // A subtable (absent: an empty section of defaults).
     Section sub(std::string_view key);
