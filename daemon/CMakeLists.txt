@@ -5,6 +5,38 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET GLOBAL libsystemd)
 find_package(spdlog REQUIRED)
 
+# The web page (web/, docs/WEB.md), compiled into the daemon: its own files, and uPlot as npm
+# installed it from web/package-lock.json (scripts/install-deps.sh runs `npm ci`). Nothing is
+# fetched or read from the disk at run time.
+set(LIDAR_WEB_DIR ${PROJECT_SOURCE_DIR}/web)
+set(LIDAR_UPLOT_DIR ${LIDAR_WEB_DIR}/node_modules/uplot/dist)
+if(NOT EXISTS ${LIDAR_UPLOT_DIR}/uPlot.iife.min.js OR NOT EXISTS ${LIDAR_UPLOT_DIR}/uPlot.min.css)
+  message(FATAL_ERROR
+    "the web page needs uPlot in ${LIDAR_UPLOT_DIR}: run scripts/install-deps.sh "
+    "(or `npm ci --prefix web`), which installs the versions web/package-lock.json pins")
+endif()
+set(LIDAR_WEB_ASSETS
+  "/|text/html|${LIDAR_WEB_DIR}/src/index.html"
+  "/app.js|text/javascript|${LIDAR_WEB_DIR}/src/app.js"
+  "/style.css|text/css|${LIDAR_WEB_DIR}/src/style.css"
+  "/favicon.svg|image/svg+xml|${LIDAR_WEB_DIR}/src/favicon.svg"
+  "/favicon.ico|image/svg+xml|${LIDAR_WEB_DIR}/src/favicon.svg"
+  "/uPlot.min.js|text/javascript|${LIDAR_UPLOT_DIR}/uPlot.iife.min.js"
+  "/uPlot.min.css|text/css|${LIDAR_UPLOT_DIR}/uPlot.min.css"
+)
+set(LIDAR_WEB_FILES "")
+foreach(entry IN LISTS LIDAR_WEB_ASSETS)
+  string(REGEX REPLACE "^.*\\|" "" file "${entry}")
+  list(APPEND LIDAR_WEB_FILES ${file})
+endforeach()
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
+          "-DASSETS=${LIDAR_WEB_ASSETS}" -P ${PROJECT_SOURCE_DIR}/cmake/embed_web_assets.cmake
+  DEPENDS ${LIDAR_WEB_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_web_assets.cmake
+  COMMENT "Embedding the web page"
+  VERBATIM)
+
 add_library(lidar_daemon_core STATIC
   src/licel_record.cpp
   src/persistence.cpp
@@ -17,8 +49,11 @@ add_library(lidar_daemon_core STATIC
   src/instrument_calibrate.cpp
   src/instrument_align.cpp
   src/instrument_monitor.cpp
+  src/instrument_view.cpp
   src/api_server.cpp
+  src/web_server.cpp
   src/methods.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
 )
 target_include_directories(lidar_daemon_core
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)

@@ -117,4 +117,18 @@ lidar_set_warnings(align_validation)
 add_test(NAME align.validation COMMAND align_validation)
 set_tests_properties(align.validation PROPERTIES LABELS "acceptance;validation" TIMEOUT 1200)
 add_subdirectory(daemon)
+
+# The web page in a real browser (tests/web/page_test.mjs): Debian's Chromium driven by
+# playwright-core from web/node_modules, against the real daemon. It skips (exit 77) with its
+# reason where Chromium or the npm packages are absent; scripts/install-deps.sh installs both.
+find_program(LIDAR_NODE node)
+if(LIDAR_NODE)
+  add_test(NAME web.browser
+    COMMAND ${LIDAR_NODE} ${PROJECT_SOURCE_DIR}/tests/web/page_test.mjs
+            --bin-dir ${LIDAR_OUTPUT_DIRECTORY} --work-dir ${CMAKE_CURRENT_BINARY_DIR}/web-browser)
+else()
+  add_test(NAME web.browser COMMAND sh -c "echo 'skipped: node (Node.js) is not installed'; exit 77")
+endif()
+set_tests_properties(web.browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 400
+                     LABELS "web;integration;slow")
 add_subdirectory(fuzz)

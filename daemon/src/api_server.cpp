@@ -52,11 +52,15 @@ bool same_secret(std::string_view a, std::string_view b) noexcept {
 
 }  // namespace
 
-// One client connection, over either socket type.
+// How a session reached the daemon: the Unix socket (the operator role), TCP or a message
+// transport (the web page's WebSocket); the last two are read-only until they authenticate.
+enum class Transport : std::uint8_t { unix_socket, tcp, channel };
+
+// One client connection, over any transport.
 class Session : public std::enable_shared_from_this<Session> {
   public:
-    Session(ApiServer::Impl& server, SessionId id, bool tcp)
-        : server_(server), id_(id), tcp_(tcp) {}
+    Session(ApiServer::Impl& server, SessionId id, Transport transport)
+        : server_(server), id_(id), transport_(transport), tcp_(transport != Transport::unix_socket) {}
     virtual ~Session() = default;
     virtual void start() = 0;
     virtual void close() noexcept = 0;
@@ -64,16 +68,20 @@ class Session : public std::enable_shared_from_this<Session> {
     void send_and_close(std::string line);
 
     SessionId id() const noexcept { return id_; }
+    // A network session (TCP or a message transport): read-only until it authenticates.
     bool tcp() const noexcept { return tcp_; }
+    Transport transport() const noexcept { return transport_; }
     bool operator_role() const noexcept { return !tcp_ || authenticated_; }
-    bool subscribed(std::string_view method) const {
-        return all_events_ || events_.count(std::string(method)) > 0;
+    // `only_by_name`: a notification sent only to sessions that named it (NotificationInfo).
+    bool subscribed(std::string_view method, bool only_by_name) const {
+        return (all_events_ && !only_by_name) || events_.count(std::string(method)) > 0;
     }
 
     using Clock = std::chrono::steady_clock;
 
     ApiServer::Impl& server_;
     SessionId id_;
+    Transport transport_;
     bool tcp_;
     std::string peer_;  // TCP: the client's address (limits and lockouts go by it)
     bool authenticated_ = false;
@@ -137,10 +145,10 @@ struct ApiServer::Impl {
 
     void accept_unix();
     void accept_tcp();
-    std::size_t count_sessions(bool tcp, const std::string* peer = nullptr) const {
+    std::size_t count_sessions(Transport transport, const std::string* peer = nullptr) const {
         std::size_t n = 0;
         for (const auto& [id, session] : sessions)
-            if (session->tcp() == tcp && (!peer || session->peer_ == *peer)) ++n;
+            if (session->transport() == transport && (!peer || session->peer_ == *peer)) ++n;
         return n;
     }
     // Every second: closes sessions whose line does not end within line_timeout_s and idle
@@ -206,8 +214,8 @@ void Session::send_and_close(std::string line) {
 template <class Socket>
 class SocketSession final : public Session {
   public:
-    SocketSession(ApiServer::Impl& server, SessionId id, bool tcp, Socket socket)
-        : Session(server, id, tcp), socket_(std::move(socket)) {
+    SocketSession(ApiServer::Impl& server, SessionId id, Transport transport, Socket socket)
+        : Session(server, id, transport), socket_(std::move(socket)) {
         framer_ = proto::LineFramer(server.cfg.api.max_message_bytes);
     }
     void start() override {
@@ -321,20 +329,97 @@ class SocketSession final : public Session {
     std::array<char, 8192> buffer_{};
 };
 
+// A session over a MessageChannel: the transport frames the messages (a WebSocket message
+// is one JSON-RPC object); the session queues what it sends (bounded, as for a socket) and
+// holds back the messages that arrive while a reply is outstanding.
+class ChannelSession final : public Session {
+  public:
+    ChannelSession(ApiServer::Impl& server, SessionId id, std::shared_ptr<MessageChannel> channel)
+        : Session(server, id, Transport::channel), channel_(std::move(channel)) {}
+    void start() override {}
+    void close() noexcept override {
+        if (closed_) return;
+        closed_ = true;
+        closing_ = true;
+        inbox_.clear();
+        channel_->close();
+        auto self = shared_from_this();
+        asio::post(server_.io, [self] { self->server_.remove(self->id()); });
+    }
+    void detached() noexcept {
+        closed_ = true;  // the transport is gone: nothing more to close or write
+        closing_ = true;
+        inbox_.clear();
+    }
+    void deliver(std::string message) {
+        if (closing_) return;
+        if (paused_ || !inbox_.empty()) {
+            // A reply is outstanding: the message waits its turn, within the same bound as
+            // the messages queued to send.
+            if (inbox_.size() >= server_.cfg.api.max_queued_messages) {
+                spdlog::warn("api: session {} from {} dropped: {} messages sent while a reply "
+                             "was outstanding",
+                             id(), peer_, inbox_.size());
+                close();
+                return;
+            }
+            inbox_.push_back(std::move(message));
+            return;
+        }
+        last_request_ = Clock::now();
+        server_.handle_line(*this, message);
+    }
+
+  private:
+    void resume() override {
+        paused_ = false;
+        while (!paused_ && !closing_ && !inbox_.empty()) {
+            const std::string message = std::move(inbox_.front());
+            inbox_.pop_front();
+            last_request_ = Clock::now();
+            server_.handle_line(*this, message);
+        }
+    }
+    std::size_t write_now(std::string_view) override { return 0; }
+    void write_next() override {
+        if (outbox_.empty() || closed_) {
+            writing_ = false;
+            if (closing_ && !closed_) close();
+            return;
+        }
+        writing_ = true;
+        auto self = std::static_pointer_cast<ChannelSession>(shared_from_this());
+        channel_->write(outbox_.front(), [self](bool ok) {
+            if (!ok || self->closed_) {
+                self->writing_ = false;
+                if (!self->closed_) self->close();
+                return;
+            }
+            self->queued_bytes_ -= self->outbox_.front().size();
+            self->outbox_.pop_front();
+            self->write_next();
+        });
+    }
+
+    std::shared_ptr<MessageChannel> channel_;
+    std::deque<std::string> inbox_;
+    bool closed_ = false;
+};
+
 void ApiServer::Impl::accept_unix() {
     unix_acceptor->async_accept([this](boost::system::error_code ec, local_stream::socket socket) {
         if (stopped) return;
         if (!ec) {
-            if (count_sessions(false) >= cfg.api.max_clients) {
+            if (count_sessions(Transport::unix_socket) >= cfg.api.max_clients) {
                 spdlog::warn("api: refusing a client: {} Unix-socket sessions already",
-                             count_sessions(false));
+                             count_sessions(Transport::unix_socket));
                 boost::system::error_code ignored;
                 const std::string line =
                     proto::error_line(nullptr, proto::kBusy, "too many clients");
                 asio::write(socket, asio::buffer(line), ignored);
             } else {
                 auto s = std::make_shared<SocketSession<local_stream::socket>>(
-                    *this, next_id++, false, std::move(socket));
+                    *this, next_id++, Transport::unix_socket, std::move(socket));
                 sessions[s->id()] = s;
                 s->start();
             }
@@ -351,9 +436,9 @@ void ApiServer::Impl::accept_tcp() {
             const auto remote = socket.remote_endpoint(addr_ec);
             const std::string peer = addr_ec ? std::string("?") : remote.address().to_string();
             std::string refusal;
-            if (count_sessions(true) >= cfg.api.max_tcp_clients)
+            if (count_sessions(Transport::tcp) >= cfg.api.max_tcp_clients)
                 refusal = fmt::format("too many TCP clients ({})", cfg.api.max_tcp_clients);
-            else if (count_sessions(true, &peer) >= cfg.api.max_tcp_clients_per_address)
+            else if (count_sessions(Transport::tcp, &peer) >= cfg.api.max_tcp_clients_per_address)
                 refusal = fmt::format("too many TCP clients from {} ({})", peer,
                                       cfg.api.max_tcp_clients_per_address);
             if (!refusal.empty()) {
@@ -364,7 +449,7 @@ void ApiServer::Impl::accept_tcp() {
                 socket.write_some(asio::buffer(line), ignored);
             } else {
                 auto s = std::make_shared<SocketSession<asio::ip::tcp::socket>>(
-                    *this, next_id++, true, std::move(socket));
+                    *this, next_id++, Transport::tcp, std::move(socket));
                 s->peer_ = peer;
                 sessions[s->id()] = s;
                 s->start();
@@ -532,7 +617,8 @@ proto::Result<json::object> ApiServer::Impl::subscribe(
     if (!names) {
         s.all_events_ = true;
         s.events_.clear();
-        for (const auto& n : proto::kNotifications) subscribed.push_back(json::string(n.name));
+        for (const auto& n : proto::kNotifications)
+            if (!n.only_by_name) subscribed.push_back(json::string(n.name));
     } else {
         for (const auto& n : *names)
             if (!proto::find_notification(n))
@@ -633,9 +719,10 @@ void ApiServer::start() {
     impl_->sweep_timer = std::make_unique<asio::steady_timer>(impl_->io);
     impl_->sweep();
     spdlog::info("api: listening on {}", api.unix_socket);
+    // The token serves TCP sessions and the web page's alike.
+    if ((api.tcp_enabled || impl_->cfg.web.enabled) && !api.operator_token_file.empty())
+        impl_->token = read_operator_token(api.operator_token_file);
     if (api.tcp_enabled) {
-        if (!api.operator_token_file.empty())
-            impl_->token = read_operator_token(api.operator_token_file);
         try {
             const auto address = asio::ip::make_address(api.tcp_address);
             impl_->tcp_acceptor = std::make_unique<asio::ip::tcp::acceptor>(
@@ -677,13 +764,50 @@ void ApiServer::broadcast(std::string_view method, const json::object& params, S
     std::vector<std::shared_ptr<Session>> targets;
     for (auto& [id, s] : impl_->sessions) {
         const bool starter = id == origin && info && info->always_to_starter;
-        if (starter || s->subscribed(method)) targets.push_back(s);
+        if (starter || s->subscribed(method, info && info->only_by_name)) targets.push_back(s);
     }
     for (auto& s : targets) s->send(line);
 }
 
 std::size_t ApiServer::sessions() const noexcept {
     return impl_->sessions.size();
+}
+
+SessionId ApiServer::attach(std::shared_ptr<MessageChannel> channel, std::string peer) {
+    auto s = std::make_shared<ChannelSession>(*impl_, impl_->next_id++, std::move(channel));
+    s->peer_ = std::move(peer);
+    impl_->sessions[s->id()] = s;
+    return s->id();
+}
+
+void ApiServer::deliver(SessionId session, std::string message) {
+    const auto it = impl_->sessions.find(session);
+    if (it == impl_->sessions.end() || it->second->transport() != Transport::channel) return;
+    auto keep = it->second;  // a handler may remove the session
+    static_cast<ChannelSession&>(*keep).deliver(std::move(message));
+}
+
+void ApiServer::oversized(SessionId session) {
+    const auto it = impl_->sessions.find(session);
+    if (it == impl_->sessions.end() || it->second->transport() != Transport::channel) return;
+    auto keep = it->second;
+    const std::size_t limit = impl_->cfg.api.max_message_bytes;
+    spdlog::warn("api: session {} from {}: message longer than {} bytes; connection closed",
+                 session, keep->peer_, limit);
+    keep->send_and_close(proto::error_line(
+        nullptr, proto::kOversizedMessage,
+        fmt::format("message longer than {} bytes; closing the connection", limit)));
+}
+
+void ApiServer::detach(SessionId session) noexcept {
+    const auto it = impl_->sessions.find(session);
+    if (it == impl_->sessions.end() || it->second->transport() != Transport::channel) return;
+    static_cast<ChannelSession&>(*it->second).detached();
+    impl_->sessions.erase(it);
+}
+
+const std::string& ApiServer::operator_token() const noexcept {
+    return impl_->token;
 }
 
 }  // namespace lidar::daemon

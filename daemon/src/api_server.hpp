@@ -17,6 +17,7 @@
 #include <boost/asio/io_context.hpp>
 #include <boost/json/object.hpp>
 #include <cstddef>
+#include <functional>
 #include <lidar/config/config.hpp>
 #include <lidar/proto/registry.hpp>
 #include <memory>
@@ -33,6 +34,20 @@ namespace lidar::daemon {
 // (mode & 0006 == 0), whose first line holds at least 16 characters. Throws
 // std::runtime_error naming the file and what is wrong. Used by start() and --check-config.
 std::string read_operator_token(const std::string& path);
+
+// A connection of a transport that carries whole messages, one JSON-RPC object each: the web
+// server's WebSocket (web_server.hpp). The transport implements it; ApiServer::attach makes
+// it a session with the role of a TCP session.
+class MessageChannel {
+  public:
+    virtual ~MessageChannel() = default;
+    // Writes one message. At most one write is outstanding; `done(ok)` runs on the loop once
+    // it is written (true) or the connection failed (false). `message` stays valid until then.
+    virtual void write(std::string_view message, std::function<void(bool ok)> done) = 0;
+    // Closes the connection (after the writes done so far); the transport then calls
+    // ApiServer::detach. Safe to call more than once.
+    virtual void close() noexcept = 0;
+};
 
 class ApiServer {
   public:
@@ -53,6 +68,18 @@ class ApiServer {
     // Delivers a notification to `origin` and to every session subscribed to `method`.
     void broadcast(std::string_view method, const boost::json::object& params, SessionId origin);
     [[nodiscard]] std::size_t sessions() const noexcept;
+
+    // Sessions of a message transport (MessageChannel), for the web server. attach: a new
+    // session over `channel` from client address `peer`, read-only until it authenticates
+    // with the operator token. deliver: one complete message received. oversized: a message
+    // longer than api.max_message_bytes began: it is answered -32006 and the session closed.
+    // detach: the transport's connection is gone. Unknown sessions are ignored.
+    SessionId attach(std::shared_ptr<MessageChannel> channel, std::string peer);
+    void deliver(SessionId session, std::string message);
+    void oversized(SessionId session);
+    void detach(SessionId session) noexcept;
+    // The operator token (empty when none is configured), read by start().
+    [[nodiscard]] const std::string& operator_token() const noexcept;
 
     // The session methods (API.md), for the handlers that methods.cpp binds.
     // session.authenticate: gives TCP session `session` the operator role when `token` is the

@@ -220,6 +220,8 @@ void Instrument::shutdown() noexcept {
     if (shut_down_) return;
     shut_down_ = true;
     if (monitor_timer_) monitor_timer_->cancel();
+    if (profile_data_.timer) profile_data_.timer->cancel();
+    if (status_data_.timer) status_data_.timer->cancel();
     dev_->trigger->disarm();
     dev_->stage->halt_all();
     // Writes already queued land first (in order), those waiting for a retry get one
@@ -266,6 +268,9 @@ void Instrument::heartbeat() {
 // keeps them in order.
 void Instrument::emit(std::string_view method, json::object params, SessionId origin) {
     if (!emit_) return;
+    // Every event but the data pushes themselves changes what status.get shows.
+    if (method != "status.data" && method != "profile.data" && method != "focus.scan")
+        status_changed();
     asio::post(io_, [this, m = std::string(method), p = std::move(params), origin]() mutable {
         emit_(m, std::move(p), origin);
     });

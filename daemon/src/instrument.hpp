@@ -21,6 +21,7 @@
 #include <boost/json/object.hpp>
 #include <chrono>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <lidar/config/config.hpp>
 #include <lidar/drivers/digitizer.hpp>
@@ -131,6 +132,15 @@ class Instrument {
                                                   std::optional<double> q_um, SessionId origin);
     [[nodiscard]] boost::json::object history(std::size_t limit) const;
     [[nodiscard]] boost::json::object monitor() const;
+    // What the web page plots (instrument_view.cpp). profile.latest: the last profile
+    // acquired by any operation, every channel, averaged in groups of bins to at most
+    // max_points points; {"available": false} before the first.
+    [[nodiscard]] boost::json::object latest_profile(std::size_t max_points) const;
+    // focus.last_scan: the profiles of the last focus fit of a calibration (or of
+    // focus.align's), each beside the fitted model over the fit window.
+    [[nodiscard]] boost::json::object last_scan(std::size_t max_points) const;
+    // Most points profile.latest and focus.last_scan return (a digitizer record's length).
+    static constexpr std::size_t max_view_points = 16384;
     // model.efficiency: eta at each altitude, computed on the worker pool; `reply` runs on
     // the loop. At most max_efficiency_altitudes altitudes (-32602 beyond).
     static constexpr std::size_t max_efficiency_altitudes = 16384;
@@ -246,6 +256,63 @@ class Instrument {
     std::string last_profile_file_;   // of the last recorded acquisition
     std::string last_profile_error_;  // why it is not on disk (yet), if it is not
     std::optional<model::FocusFit> last_fit_;
+    // For the web page (instrument_view.cpp): the last profile acquired, the last
+    // calibration's scan with its fit, and the recent monitor cycles.
+    struct LastProfile {
+        std::shared_ptr<const drivers::AcquiredProfile> profile;
+        std::optional<double> position_um;
+        bool dark = false;
+        OperationKind kind = OperationKind::acquire;
+    };
+    std::optional<LastProfile> last_profile_;
+    struct LastScan {
+        std::vector<model::Profile> profiles;
+        model::FocusFit fit;
+        std::string time;
+        std::string operation;  // "calibrate" or "align"
+        std::string channel;
+    };
+    std::optional<LastScan> last_scan_;
+    // model.efficiency's last answer (the loop's only).
+    struct EfficiencyMemo {
+        std::vector<double> z_m;
+        double q_um = 0.0;
+        boost::json::object result;
+    };
+    mutable std::optional<EfficiencyMemo> efficiency_memo_;
+    // The computation under way and who else waits for its answer (the same question).
+    struct EfficiencyPending {
+        std::vector<double> z_m;
+        double q_um = 0.0;
+        std::vector<std::function<void(proto::Result<boost::json::object>)>> replies;
+    };
+    mutable std::optional<EfficiencyPending> efficiency_pending_;
+    static constexpr std::size_t monitor_history_length = 500;
+    std::deque<boost::json::object> monitor_history_;  // oldest first
+    // The notifications sent by name only to the sessions that ask for them (the web pages),
+    // at most once a second each, with what is newest when they go: profile.data (the last
+    // profile's data, latest_profile) and status.data (status()).
+    struct Throttle {
+        std::unique_ptr<boost::asio::steady_timer> timer;
+        std::chrono::steady_clock::time_point sent{};
+        bool waiting = false;
+    };
+    static constexpr std::size_t profile_data_points = 1024;
+    Throttle profile_data_;
+    Throttle status_data_;
+    // Sends at once if the last one went a second ago or more, else once that second is over.
+    void throttled(Throttle& t, void (Instrument::*send)());
+    void send_profile_data();
+    void send_status_data();
+    // Something status.get shows changed: status.data follows (and every second after it
+    // while an operation runs or an axis moves).
+    void status_changed() { throttled(status_data_, &Instrument::send_status_data); }
+    // Keeps the last profile and announces it (profile.acquired, then profile.data).
+    void remember_profile(const drivers::AcquiredProfile& p);
+    // Keeps the scan of the running operation's focus fit.
+    void remember_scan(const model::FocusFit& fit);
+    // One monitor cycle into the history, announced as monitor.cycle.
+    void remember_monitor_cycle(const model::FocusFit& fit, double drift_um);
     bool shut_down_ = false;
     bool clearing_fault_ = false;  // a fault.clear waits for device recoveries
     std::unique_ptr<boost::asio::steady_timer> monitor_timer_;

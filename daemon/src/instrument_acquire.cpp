@@ -53,6 +53,7 @@ void Instrument::run_acquisition(
                 p = drivers::make_error(drivers::errc::invalid_argument, e.what());
             }
         }
+        if (p) remember_profile(p.value());
         if (p && record && cfg_.acquisition.record) {
             LicelRecordContext meta;
             meta.site = cfg_.site;

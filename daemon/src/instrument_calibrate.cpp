@@ -255,6 +255,7 @@ void Instrument::calibration_fit() {
         f["reason"] = fit->reason;
         f["lateral_score_z"] = fit->lateral_score_z;
         last_fit_ = *fit;
+        remember_scan(*fit);
         if (fit->verdict != model::FocusVerdict::ok) {
             // A fit the estimator rejects moves nothing: the result says why.
             json::object r = f;
@@ -463,6 +464,17 @@ void Instrument::efficiency(std::vector<double> z_m, std::optional<double> q_um,
         if (const auto s = dev_->stage->snapshot(Axis::z).position_um)
             q = cfg_.calibration.plan.sign * (*s - good->s0_um);
     }
+    // The same question as the last one (the web pages all ask for one curve at the current
+    // offset): the same answer, without the model.
+    if (efficiency_memo_ && efficiency_memo_->q_um == q && efficiency_memo_->z_m == z_m) {
+        reply(efficiency_memo_->result);
+        return;
+    }
+    if (efficiency_pending_ && efficiency_pending_->q_um == q && efficiency_pending_->z_m == z_m) {
+        efficiency_pending_->replies.push_back(std::move(reply));
+        return;
+    }
+    if (!efficiency_pending_) efficiency_pending_ = EfficiencyPending{z_m, q, {}};
     auto optics = cfg_.scene.optics();
     asio::post(workers_, [this, optics, q, z_m = std::move(z_m),
                                                          reply = std::move(reply)]() mutable {
@@ -480,7 +492,17 @@ void Instrument::efficiency(std::vector<double> z_m, std::optional<double> q_um,
         } catch (const std::exception& e) {
             out = rpc(proto::kInvalidParams, e.what());
         }
-        asio::post(io_, [reply = std::move(reply), out = std::move(out)]() mutable {
+        asio::post(io_, [this, q, z_m = std::move(z_m), reply = std::move(reply),
+                         out = std::move(out)]() mutable {
+            // Those who asked the same while it was computed get the same answer.
+            std::vector<std::function<void(proto::Result<json::object>)>> others;
+            if (efficiency_pending_ && efficiency_pending_->q_um == q &&
+                efficiency_pending_->z_m == z_m) {
+                others = std::move(efficiency_pending_->replies);
+                efficiency_pending_.reset();
+            }
+            if (out) efficiency_memo_ = EfficiencyMemo{std::move(z_m), q, out.value()};
+            for (auto& other : others) other(out);
             reply(std::move(out));
         });
     });

@@ -21,6 +21,20 @@ json::object Instrument::monitor() const {
     json::array ev;
     for (const auto& e : monitor_events_) ev.push_back(e);
     r["events"] = std::move(ev);
+    json::object stats;
+    stats["drift_up"] = monitor_.drift_up_statistic();
+    stats["drift_down"] = monitor_.drift_down_statistic();
+    stats["lateral"] = monitor_.lateral_statistic();
+    r["cusum"] = std::move(stats);
+    r["last_s0_um"] = monitor_history_.empty() ? json::value(nullptr)
+                                               : monitor_history_.back().at("s0_um");
+    json::object thresholds;
+    thresholds["drift"] = monitor_.drift_threshold_h();
+    thresholds["lateral"] = monitor_.lateral_threshold_h();
+    r["thresholds"] = std::move(thresholds);
+    json::array hist;
+    for (const auto& h : monitor_history_) hist.push_back(h);
+    r["history"] = std::move(hist);
     return r;
 }
 
@@ -85,6 +99,7 @@ void Instrument::monitor_fit() {
         const double t =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
         const auto events = monitor_.update(*fit, t);
+        remember_monitor_cycle(*fit, fit->s0_um - last_good(history_)->s0_um);
         monitor_last_ =
             fmt::format("cycle {}: s0 {:.2f} um +- {:.2f} um ({}), drift {:+.2f} um",
                         monitor_cycles_, fit->s0_um, fit->sigma_um, model::to_string(fit->verdict),

@@ -63,6 +63,7 @@ std::uint64_t Instrument::begin_motion(Axis axis, OperationKind kind, double tar
                                        SessionId origin) {
     const std::uint64_t id = next_operation_++;
     motions_.push_back(Motion{id, kind, axis, target_um, origin});
+    status_changed();
     spdlog::info("operation {} ({} axis {}) started", id, to_string(kind),
                  drivers::to_string(axis));
     return id;

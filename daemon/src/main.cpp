@@ -27,6 +27,7 @@
 #include <thread>
 
 #include "api_server.hpp"
+#include "web_server.hpp"
 #include "instrument.hpp"
 #include "methods.hpp"
 #include "persistence.hpp"
@@ -135,7 +136,7 @@ void notify(const std::string& what) {
 int check_config(const Options& opt) {
     try {
         const lidar::config::Config cfg = lidar::config::load(*opt.check, opt.overrides);
-        if (cfg.api.tcp_enabled && !cfg.api.operator_token_file.empty()) {
+        if ((cfg.api.tcp_enabled || cfg.web.enabled) && !cfg.api.operator_token_file.empty()) {
             try {
                 (void)lidar::daemon::read_operator_token(cfg.api.operator_token_file);
             } catch (const std::exception& e) {
@@ -264,6 +265,7 @@ int main(int argc, char** argv) {
     // The methods the server answers: bound below, once the instrument exists.
     lidar::proto::MethodRegistry methods;
     lidar::daemon::ApiServer api(io, cfg, methods);
+    lidar::daemon::WebServer web(io, cfg, api);
     std::unique_ptr<lidar::daemon::Instrument> instrument;
     try {
         instrument = std::make_unique<lidar::daemon::Instrument>(
@@ -284,6 +286,7 @@ int main(int argc, char** argv) {
         if (ec) return;
         spdlog::info("signal {}: stopping", sig);
         notify("STOPPING=1");
+        web.stop();
         api.stop();
         instrument->shutdown();
         watch.cancel_tick();
@@ -297,6 +300,7 @@ int main(int argc, char** argv) {
     instrument->start(std::move(loaded), [&] {
         try {
             api.start();
+            if (cfg.web.enabled) web.start();
         } catch (const std::exception& e) {
             spdlog::critical("{}", e.what());
             status = 1;

@@ -206,6 +206,24 @@ void add_focus_and_model(MethodRegistry& r, Instrument& in) {
            .access = Access::read_only,
            .summary = "state of the misalignment monitor and its recent events"},
           proto::at_once([&in](const json::object&, const CallContext&) { return in.monitor(); }));
+    r.add({.name = "profile.latest",
+           .access = Access::read_only,
+           .summary = "the last profile acquired, every channel, with its background",
+           .params = {param::integer("max_points", 16,
+                                     static_cast<std::int64_t>(Instrument::max_view_points))}},
+          proto::at_once([&in](const json::object& p, const CallContext&) {
+              return in.latest_profile(
+                  static_cast<std::size_t>(Args(p).integer("max_points").value_or(4096)));
+          }));
+    r.add({.name = "focus.last_scan",
+           .access = Access::read_only,
+           .summary = "the last calibration's profiles beside the fitted model",
+           .params = {param::integer("max_points", 16,
+                                     static_cast<std::int64_t>(Instrument::max_view_points))}},
+          proto::at_once([&in](const json::object& p, const CallContext&) {
+              return in.last_scan(
+                  static_cast<std::size_t>(Args(p).integer("max_points").value_or(4096)));
+          }));
     // At most Instrument::max_efficiency_altitudes altitudes, each > 0: the instrument checks.
     r.add({.name = "model.efficiency",
            .access = Access::read_only,

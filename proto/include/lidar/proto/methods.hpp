@@ -31,6 +31,9 @@ struct NotificationInfo {
     /// Sent to the session that started the operation even without events.subscribe.
     bool always_to_starter;
     std::string_view summary;
+    /// Large (a whole profile): sent only to sessions that name it in events.subscribe,
+    /// never to those that subscribe to all notifications.
+    bool only_by_name = false;
 };
 
 inline constexpr auto kNotifications = std::to_array<NotificationInfo>({
@@ -43,6 +46,11 @@ inline constexpr auto kNotifications = std::to_array<NotificationInfo>({
     {"fault", false, "a fault was latched"},
     {"storage.error", false, "a file write failed; it is kept and retried"},
     {"storage.written", false, "a write that had failed is now on disk"},
+    {"profile.acquired", false, "a profile was acquired (by any operation)"},
+    {"status.data", false, "the status.get result, at most once a second while it changes", true},
+    {"profile.data", false, "the latest profile's data, at most once a second", true},
+    {"monitor.cycle", false, "the misalignment monitor ran a dither cycle"},
+    {"focus.scan", false, "the last calibration's profiles beside the fitted model", true},
 });
 
 /// The entry of `name`, or nullptr. Any thread; does not throw.
