@@ -26,10 +26,12 @@ lidar_set_warnings(drivers_bench)
 # simulated hardware) with 64 concurrent clients and with one.
 find_package(Threads REQUIRED)
 add_executable(api_bench ${PROJECT_SOURCE_DIR}/bench/daemon/api_bench.cpp)
-target_link_libraries(api_bench PRIVATE lidar::proto benchmark::benchmark Threads::Threads)
+target_link_libraries(api_bench PRIVATE lidar::proto Boost::headers benchmark::benchmark Threads::Threads)
 target_compile_definitions(api_bench PRIVATE LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}")
 add_dependencies(api_bench lidar-focusd)
 lidar_set_warnings(api_bench)
+# GCC 12 reports -Wnull-dereference inside Boost.Asio after inlining (not in this code).
+target_compile_options(api_bench PRIVATE -Wno-null-dereference)
 
 # lidar-soak: 24 hours of simulated instrument time with faults injected at random and the
 # safety and durability invariants checked after every event (docs/RELIABILITY.md). Not a

@@ -414,10 +414,12 @@
       // Every notification (the daemon's list, as it answers), and profile.data by name: the
       // daemon pushes each new profile's data at most once a second, serialised once for
       // every page, to the sessions that name it (docs/WEB.md).
+      // operation.progress and profile.acquired are left out: status.data carries the
+      // progress, and profile.data the profile, at most once a second, where those come
+      // with every step (twenty pages cost the daemon less that way: docs/BENCHMARKS.md).
       const all = await rpc.call('events.subscribe');
-      await rpc.call('events.subscribe', {
-        events: [...all.subscribed, 'status.data', 'profile.data', 'focus.scan'],
-      });
+      const events = all.subscribed.filter((n) => n !== 'operation.progress' && n !== 'profile.acquired');
+      await rpc.call('events.subscribe', { events: [...events, 'status.data', 'profile.data', 'focus.scan'] });
     } catch (err) {
       if (err.code !== CLIENT_ERROR_CODE) setMessage(`events.subscribe failed: ${errorText(err)}`, 'error');
     }
@@ -546,8 +548,16 @@
   const seenMonitorEvents = new Set();
 
   function logNotification(method, p) {
-    // Data, not events: the events they follow have been logged.
-    if (method === 'status.data' || method === 'profile.data' || method === 'focus.scan') return;
+    // Data, not events: the events they follow have been logged (a profile is logged as it
+    // comes, from its data).
+    if (method === 'status.data' || method === 'focus.scan') return;
+    if (method === 'profile.data') {
+      if (!p.available) return;
+      method = 'profile';
+      p = { kind: p.kind, shots: p.shots, position_um: p.position_um, dark: p.dark };
+      addLog(new Date(), method, `${p.kind ?? 'profile'}: ${fmtInt(p.shots)} shots at ${fmtUm(p.position_um)}${p.dark ? ' (dark)' : ''}`);
+      return;
+    }
     let text;
     switch (method) {
       case 'state.changed':
