@@ -9,7 +9,16 @@ scripts/build.sh
 
 run_dir=$(mktemp -d -t lidar-focusd.XXXXXX)
 socket="$run_dir/api.sock"
+# The operator's web page on loopback (docs/WEB.md): the first free port from 8080, and an
+# operator token of this run's own for its controls.
+web_port=8080
+while [ "$web_port" -lt 8180 ] && (exec 3<>"/dev/tcp/127.0.0.1/$web_port") 2>/dev/null; do
+  web_port=$((web_port + 1))
+done
+token="$run_dir/operator-token"
+(umask 077; head -c 18 /dev/urandom | base64 > "$token")
 build/bin/lidar-focusd --simulate --socket "$socket" --state-dir "$run_dir/state" \
+  --set web.enabled=true --set "web.port=$web_port" --set "api.operator_token_file=$token" \
   "$@" 2> "$run_dir/daemon.log" &
 daemon=$!
 stop() {
@@ -44,7 +53,9 @@ print(f"error          = {s0 - truth:+10.2f} um = {(s0 - truth) / sigma:+.2f} si
 print(f"fiber now at   = {r['target_position_um']:10.2f} um ({r['target']} target, q = {r['target_q_um']:.1f} um)")
 PY
 echo
-echo "The daemon keeps running. Try, in another shell:"
+echo "The daemon keeps running. Its web page: http://127.0.0.1:$web_port/ (the controls"
+echo "unlock with the operator token in $token)."
+echo "Try, in another shell:"
 echo "  ${ctl[*]} status"
 echo "  ${ctl[*]} stage move 1500"
 echo "  ${ctl[*]} acquire --shots 4000"
