@@ -79,19 +79,7 @@ class Raw {
     std::string read_all(std::chrono::milliseconds limit = 5s) {
         std::string out;
         const auto until = std::chrono::steady_clock::now() + limit;
-        while (std::chrono::steady_clock::now() < until) {
-            pollfd p{fd_, POLLIN, 0};
-            const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-                until - std::chrono::steady_clock::now());
-            if (::poll(&p, 1, static_cast<int>(std::max<std::int64_t>(1, left.count()))) <= 0)
-                break;
-            char buf[8192];
-            const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
-            if (n <= 0) {
-                closed_ = true;
-                break;
-            }
-            out.append(buf, static_cast<std::size_t>(n));
+        while (std::chrono::steady_clock::now() < until && receive(out, until)) {
         }
         return out;
     }
@@ -101,19 +89,10 @@ class Raw {
         const auto until = std::chrono::steady_clock::now() + limit;
         while (std::chrono::steady_clock::now() < until) {
             const auto end = out.find("\r\n\r\n");
-            if (end != std::string::npos) {
-                const auto cl = content_length(out.substr(0, end));
-                if (out.size() >= end + 4 + cl) return out;
-            }
-            pollfd p{fd_, POLLIN, 0};
-            if (::poll(&p, 1, 50) <= 0) continue;
-            char buf[8192];
-            const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
-            if (n <= 0) {
-                closed_ = true;
-                break;
-            }
-            out.append(buf, static_cast<std::size_t>(n));
+            if (end != std::string::npos &&
+                out.size() >= end + 4 + content_length(out.substr(0, end)))
+                return out;
+            if (!receive(out, until)) break;
         }
         return out;
     }
@@ -129,6 +108,23 @@ class Raw {
     }
 
   private:
+    // Appends what arrives before `until`; false once the server closed or nothing came.
+    bool receive(std::string& out, std::chrono::steady_clock::time_point until) {
+        pollfd p{fd_, POLLIN, 0};
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+            until - std::chrono::steady_clock::now());
+        if (::poll(&p, 1, static_cast<int>(std::max<std::int64_t>(1, left.count()))) <= 0)
+            return false;
+        char buf[8192];
+        const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+        if (n <= 0) {
+            closed_ = true;
+            return false;
+        }
+        out.append(buf, static_cast<std::size_t>(n));
+        return true;
+    }
+
     int fd_ = -1;
     bool connected_ = false;
     bool closed_ = false;
