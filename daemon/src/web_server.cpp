@@ -9,6 +9,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <cctype>
 #include <chrono>
 #include <deque>
 #include <limits>
@@ -118,6 +119,38 @@ Response make_response(const Request& req, http::status status, std::string_view
 
 Response error_response(const Request& req, http::status status, std::string message) {
     return make_response(req, status, "text/plain; charset=utf-8", std::move(message) + "\n");
+}
+
+// The host part of "host[:port]" or "[v6]:port" (brackets kept off), lower-case.
+std::string host_name(std::string_view authority) {
+    std::string h;
+    if (!authority.empty() && authority.front() == '[') {
+        h = std::string(authority.substr(1, authority.find(']') - 1));
+    } else {
+        h = std::string(authority.substr(0, authority.rfind(':')));
+        if (authority.find(':') != authority.rfind(':')) h = std::string(authority);  // bare v6
+    }
+    for (char& c : h) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return h;
+}
+
+// The Host a request may name: an IP address (the listener reached by its address),
+// localhost, or the host of one of web.allowed_origins. Any other name reached the daemon by
+// a resolver's accident or by DNS rebinding: another site's page, in the operator's browser,
+// renamed to this address, which the origin check alone would take for the page's own.
+bool host_allowed(const Request& req, const config::WebConfig& web) {
+    const auto host = req.find(http::field::host);
+    if (host == req.end()) return true;  // no browser sends a request without one
+    const std::string name = host_name(std::string_view(host->value().data(), host->value().size()));
+    if (name == "localhost") return true;
+    boost::system::error_code ec;
+    (void)asio::ip::make_address(name, ec);
+    if (!ec) return true;
+    for (const auto& origin : web.allowed_origins) {
+        const std::string_view o(origin);
+        if (host_name(o.substr(o.find("://") + 3)) == name) return true;
+    }
+    return false;
 }
 
 // The origins a browser may open the WebSocket from: the page's own (the Host it asked),
@@ -310,6 +343,16 @@ class HttpConnection final : public Connection,
         auto& srv = slot_->server();
         const std::string_view target(req.target().data(), req.target().size());
         const std::string_view path = target.substr(0, target.find('?'));
+        if (!host_allowed(req, srv.cfg.web)) {
+            const auto host = req[http::field::host];
+            const std::string why = fmt::format(
+                "host {} is not served here: use the address, localhost, or add the name's "
+                "origin to web.allowed_origins",
+                printable(std::string_view(host.data(), host.size())));
+            spdlog::warn("web: request from {} refused: {}", slot_->peer(), why);
+            send(error_response(req, http::status::forbidden, why), true);
+            return;
+        }
         if (path == "/api") {
             if (!websocket::is_upgrade(req)) {
                 auto res = error_response(req, http::status::upgrade_required,

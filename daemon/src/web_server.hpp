@@ -10,7 +10,8 @@
 // and headers (431), a request that does not complete within request_timeout_s (closed), no
 // request body (413), GET and HEAD only (405), WebSocket messages of at most
 // api.max_message_bytes (-32006, then closed), a browser's WebSocket only from the page's own
-// origin or web.allowed_origins (403).
+// origin or web.allowed_origins (403), and only requests naming an address, localhost or an
+// allowed origin's host as Host (403: DNS rebinding).
 //
 // Threading: everything on the daemon's event loop. start() throws std::runtime_error naming
 // the endpoint when it cannot listen. Beast stays inside web_server.cpp.

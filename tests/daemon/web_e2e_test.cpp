@@ -279,9 +279,9 @@ TEST(Web, ServesEveryAssetWithItsTypeAndTheSecurityHeaders) {
     EXPECT_EQ(status_of(get(w.port, "/app.js?v=2")), 200);
     // Keep-alive: two requests on one connection.
     Raw c(w.port);
-    c.send("GET /style.css HTTP/1.1\r\nHost: x\r\n\r\n");
+    c.send("GET /style.css HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
     EXPECT_EQ(status_of(c.read_response()), 200);
-    c.send("GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+    c.send("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
     EXPECT_EQ(status_of(c.read_response()), 200);
 }
 
@@ -321,14 +321,14 @@ TEST(Web, RefusesUnknownMethodsOversizedRequestsAndBodiesAndGoesOn) {
     }
     {  // request line and headers beyond max_header_bytes
         Raw c(w.port);
-        c.send("GET / HTTP/1.1\r\nHost: x\r\nX-Filler: " + std::string(4096, 'f') + "\r\n\r\n");
+        c.send("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Filler: " + std::string(4096, 'f') + "\r\n\r\n");
         const std::string r = c.read_all();
         EXPECT_EQ(status_of(r), 431) << r.substr(0, 200);
         EXPECT_NE(body_of(r).find("2048 bytes"), std::string::npos) << r;
     }
     {  // a body: this server takes none
         Raw c(w.port);
-        c.send("GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 10\r\n\r\n0123456789");
+        c.send("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 10\r\n\r\n0123456789");
         EXPECT_EQ(status_of(c.read_all()), 413);
     }
     {  // not HTTP at all
@@ -361,7 +361,7 @@ TEST(Web, ARequestNotCompleteInTimeIsClosedAndOthersAreServedMeanwhile) {
     EXPECT_LT(std::chrono::steady_clock::now() - t0, 3s);
     // An idle keep-alive connection is closed at the timeout too.
     Raw idle(w.port);
-    ASSERT_TRUE(idle.send("GET / HTTP/1.1\r\nHost: x\r\n\r\n"));
+    ASSERT_TRUE(idle.send("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"));
     EXPECT_EQ(status_of(idle.read_response()), 200);
     (void)idle.read_all(5s);
     EXPECT_TRUE(idle.closed());
@@ -381,7 +381,7 @@ TEST(Web, ConnectionsBeyondTheLimitAreRefusedWith503AndTheOthersGoOn) {
     EXPECT_EQ(status_of(refused), 503) << refused;
     EXPECT_NE(body_of(refused).find("too many connections"), std::string::npos) << refused;
     // The held ones are served.
-    held[0]->send("GET /app.js HTTP/1.1\r\nHost: x\r\n\r\n");
+    held[0]->send("GET /app.js HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
     EXPECT_EQ(status_of(held[0]->read_response()), 200);
     held.pop_back();
     std::this_thread::sleep_for(200ms);
@@ -442,6 +442,28 @@ TEST(WebSocket, RefusesForeignOriginsAndOversizedMessagesAndGoesOn) {
         WsClient proxied(w.port, "https://proxy.example");
         ASSERT_FALSE(proxied.handshake_error()) << proxied.handshake_error().message();
         EXPECT_TRUE(proxied.call("version.get").contains("result"));
+    }
+    // DNS rebinding: another site's page renamed to this address asks with its own name as
+    // Host and Origin. Only addresses, localhost and the allowed origins' hosts are served.
+    {
+        Raw c(w.port);
+        c.send("GET /api HTTP/1.1\r\nHost: rebind.example:" + std::to_string(w.port) +
+               "\r\nOrigin: http://rebind.example:" + std::to_string(w.port) +
+               "\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\n"
+               "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n");
+        const std::string r = c.read_all();
+        EXPECT_EQ(status_of(r), 403) << r;
+        EXPECT_NE(body_of(r).find("rebind.example"), std::string::npos) << r;
+    }
+    {
+        Raw c(w.port);
+        c.send("GET / HTTP/1.1\r\nHost: rebind.example\r\nConnection: close\r\n\r\n");
+        EXPECT_EQ(status_of(c.read_all()), 403);
+    }
+    for (const std::string host : {"localhost", "LOCALHOST:1", "127.0.0.1", "[::1]:8080", "proxy.example"}) {
+        Raw c(w.port);
+        c.send("GET / HTTP/1.1\r\nHost: " + host + "\r\nConnection: close\r\n\r\n");
+        EXPECT_EQ(status_of(c.read_all()), 200) << host;
     }
     WsClient big(w.port);
     WsClient bystander(w.port);

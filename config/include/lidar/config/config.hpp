@@ -167,6 +167,8 @@ struct WebConfig {
     int port = 8080;
     // Origins (scheme://host[:port]) a browser may open the WebSocket from, besides the
     // page's own (the request's Host); a browser's request from any other is refused (403).
+    // Their hosts are also the names, besides addresses and localhost, that requests may
+    // give as Host (DNS rebinding).
     std::vector<std::string> allowed_origins;
     std::size_t max_connections = 64;              // HTTP and WebSocket together
     std::size_t max_connections_per_address = 32;
