@@ -51,6 +51,7 @@ add_library(lidar_daemon_core STATIC
   src/instrument_monitor.cpp
   src/instrument_view.cpp
   src/api_server.cpp
+  src/api_access.cpp
   src/web_server.cpp
   src/methods.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
