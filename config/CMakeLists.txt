@@ -30,6 +30,7 @@ lidar_set_warnings(lidar_config_section)
 
 add_library(lidar_config
   src/config.cpp
+  src/config_mqtt.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_config.cpp
 )
 add_library(lidar::config ALIAS lidar_config)

@@ -28,11 +28,24 @@
 #include <unordered_map>
 #include <utility>
 
+#include "readers.hpp"
 #include "section_impl.hpp"
 
 namespace lidar::config {
 
+// readers.hpp
+std::string detail::unclean_path(const std::string& path) {
+    if (path.empty() || path.front() != '/') return "must be an absolute path";
+    for (const auto& part : std::filesystem::path(path)) {
+        if (part == "..") return "must not contain \"..\" components";
+        if (part == ".") return "must not contain \".\" components";
+    }
+    return {};
+}
+
 namespace {
+
+using detail::unclean_path;
 
 // ------------------------------------------------------------------------------------------
 // --set overrides
@@ -465,18 +478,6 @@ AlignmentConfig read_alignment(Section& top, const model::SignalScene& scene) {
     return a;
 }
 
-// Why `path` is not a clean absolute path, or empty: "." and ".." components are refused,
-// so that what a reader of the file sees ("/var/lib/../../etc" looks like /var/lib) is where
-// the service writes.
-std::string unclean_path(const std::string& path) {
-    if (path.empty() || path.front() != '/') return "must be an absolute path";
-    for (const auto& part : std::filesystem::path(path)) {
-        if (part == "..") return "must not contain \"..\" components";
-        if (part == ".") return "must not contain \".\" components";
-    }
-    return {};
-}
-
 ApiConfig read_api(Section& top) {
     Section s = top.sub("api");
     ApiConfig a;
@@ -675,6 +676,7 @@ Config build(const toml::table& root, const Context& ctx) {
     c.alignment = read_alignment(top, c.scene);
     c.api = read_api(top);
     c.web = read_web(top, c.api);
+    c.mqtt = detail::read_mqtt(top);
 
     Section sv = top.sub("service");
     const std::string state_dir = sv.text("state_dir", c.state_dir.string());

@@ -176,6 +176,35 @@ struct WebConfig {
     double request_timeout_s = 10.0;               // a request begun must be complete by then
 };
 
+// [mqtt]: fleet telemetry to an MQTT broker, as a Homie 4 device (docs/MQTT.md). Off by
+// default. The publisher never blocks the instrument: while the broker is away or slow, at
+// most queue_size events and summaries wait, the oldest dropped first (and counted).
+struct MqttConfig {
+    bool enabled = false;
+    std::string host = "127.0.0.1";
+    int port = 1883;
+    // The Homie device ID: lowercase letters, digits and hyphens, not starting with a hyphen.
+    // Required when enabled; unique in the fleet.
+    std::string instrument_id;
+    std::string topic_prefix = "homie";  // the Homie base topic
+    std::string username;                // empty: no authentication
+    std::string password_file;           // its first line; not readable by others
+    std::string tls_ca_file;             // set: TLS, the broker verified against this CA
+    std::string tls_cert_file;           // with tls_key_file: a client certificate
+    std::string tls_key_file;
+    int keepalive_s = 30;  // the broker declares the instrument lost within 1.5 x this
+    double status_interval_s = 10.0;  // retained state refreshed at least this often
+    int qos = 1;
+    std::size_t queue_size = 1000;  // events and summaries held while the broker is away
+    // The ranges (m) at which each acquisition's summary gives the signal.
+    std::vector<double> summary_ranges_m = {500.0, 1000.0, 2000.0, 5000.0};
+    bool publish_profiles = false;  // also each acquisition's whole profile (1024 points)
+    // Remote commands on <prefix>/<id>/rpc/request/set: off by default. Operator methods need
+    // the token of command_token_file in the request; read-only methods do not.
+    bool commands = false;
+    std::string command_token_file;
+};
+
 // [logging]
 struct LoggingConfig {
     std::string level = "info";  // trace, debug, info, warn, error
@@ -197,6 +226,7 @@ struct Config {
     AlignmentConfig alignment;
     ApiConfig api;
     WebConfig web;
+    MqttConfig mqtt;
     std::filesystem::path state_dir = "/var/lib/lidar-focusd";  // [service] state_dir
     LoggingConfig logging;
     // The back-ends' own top-level sections, in registry order.
