@@ -13,7 +13,7 @@ import sys
 
 MAX_FILE_LINES = 800
 MAX_FUNCTION_LINES = 120
-DIRS = ["core", "model", "drivers", "proto", "config", "daemon", "tools", "bench"]
+DIRS = ["core", "model", "drivers", "proto", "config", "mqtt", "daemon", "tools", "bench"]
 NOT_A_FUNCTION = re.compile(
     r"^((public|private|protected)\s*:|(namespace|struct|class|enum|union|extern)\b|"
     r"template\s*<[^>]*>\s*(struct|class)\b)")
