@@ -53,6 +53,7 @@ add_library(lidar_daemon_core STATIC
   src/api_server.cpp
   src/api_access.cpp
   src/web_server.cpp
+  src/mqtt_bridge.cpp
   src/methods.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
 )
@@ -62,7 +63,8 @@ target_compile_features(lidar_daemon_core PUBLIC cxx_std_20)
 # Boost.JSON is used header-only; lidar::proto compiles its implementation once
 # (proto/src/json_impl.cpp) and this library uses that copy.
 target_link_libraries(lidar_daemon_core
-  PUBLIC lidar::drivers lidar::formats lidar::config lidar::proto lidar::model Boost::headers spdlog::spdlog)
+  PUBLIC lidar::drivers lidar::formats lidar::config lidar::proto lidar::model lidar::mqtt Boost::headers
+         spdlog::spdlog)
 target_compile_definitions(lidar_daemon_core PRIVATE LIDAR_VERSION="${PROJECT_VERSION}")
 lidar_set_warnings(lidar_daemon_core)
 

@@ -591,7 +591,7 @@ Config build(const toml::table& root, const Context& ctx) {
     Section top = make_section(ctx, &root, "", out, Origin{ctx.file(), 0, 0});
     top.allow({"receiver", "fiber", "beam", "laser", "sampling", "detector", "sky", "atmosphere",
                "stage", "trigger", "digitizer", "acquisition", "site", "calibration", "monitor", "alignment", "api",
-               "web", "service", "logging", "sim"});
+               "web", "mqtt", "service", "logging", "sim"});
     top.finish();  // unknown sections first
 
     // The scene. Section origins by name, for the model's errors ("laser.wavelength").

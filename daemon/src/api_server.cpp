@@ -36,21 +36,6 @@ namespace json = boost::json;
 using proto::RpcError;
 using local_stream = asio::local::stream_protocol;
 
-namespace {
-
-// Constant-time comparison: the time taken does not depend on where the strings differ.
-bool same_secret(std::string_view a, std::string_view b) noexcept {
-    unsigned char diff = a.size() == b.size() ? 0 : 1;
-    const std::size_t n = std::max(a.size(), b.size());
-    for (std::size_t i = 0; i < n; ++i) {
-        const unsigned char x = i < a.size() ? static_cast<unsigned char>(a[i]) : 0;
-        const unsigned char y = i < b.size() ? static_cast<unsigned char>(b[i]) : 0;
-        diff = static_cast<unsigned char>(diff | (x ^ y));
-    }
-    return diff == 0;
-}
-
-}  // namespace
 
 // How a session reached the daemon: the Unix socket (the operator role), TCP or a message
 // transport (the web page's WebSocket); the last two are read-only until they authenticate.
@@ -737,9 +722,11 @@ std::size_t ApiServer::sessions() const noexcept {
     return impl_->sessions.size();
 }
 
-SessionId ApiServer::attach(std::shared_ptr<MessageChannel> channel, std::string peer) {
+SessionId ApiServer::attach(std::shared_ptr<MessageChannel> channel, std::string peer,
+                            bool operator_role) {
     auto s = std::make_shared<ChannelSession>(*impl_, impl_->next_id++, std::move(channel));
     s->peer_ = std::move(peer);
+    s->authenticated_ = operator_role;
     impl_->sessions[s->id()] = s;
     return s->id();
 }

@@ -34,6 +34,12 @@ namespace lidar::daemon {
 // (mode & 0006 == 0), whose first line holds at least 16 characters. Throws
 // std::runtime_error naming the file and what is wrong. Used by start() and --check-config.
 std::string read_operator_token(const std::string& path);
+// The same checks for any secret's file (`what` names it in errors: "mqtt: password file"):
+// its first line, at least `min_chars` characters.
+std::string read_secret_file(const std::string& what, const std::string& path,
+                             std::size_t min_chars);
+// Whether `given` equals `secret`, in a time that does not depend on where they differ.
+[[nodiscard]] bool same_secret(std::string_view given, std::string_view secret) noexcept;
 
 // A connection of a transport that carries whole messages, one JSON-RPC object each: the web
 // server's WebSocket (web_server.hpp). The transport implements it; ApiServer::attach makes
@@ -74,7 +80,10 @@ class ApiServer {
     // with the operator token. deliver: one complete message received. oversized: a message
     // longer than api.max_message_bytes began: it is answered -32006 and the session closed.
     // detach: the transport's connection is gone. Unknown sessions are ignored.
-    SessionId attach(std::shared_ptr<MessageChannel> channel, std::string peer);
+    // `operator_role`: the session has it from the start (the MQTT bridge's session for
+    // commands that carried its own token, mqtt_bridge.hpp).
+    SessionId attach(std::shared_ptr<MessageChannel> channel, std::string peer,
+                     bool operator_role = false);
     void deliver(SessionId session, std::string message);
     void oversized(SessionId session);
     void detach(SessionId session) noexcept;

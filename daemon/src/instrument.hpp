@@ -136,6 +136,10 @@ class Instrument {
     // acquired by any operation, every channel, averaged in groups of bins to at most
     // max_points points; {"available": false} before the first.
     [[nodiscard]] boost::json::object latest_profile(std::size_t max_points) const;
+    // The latest profile in a few numbers, for fleet telemetry (docs/MQTT.md): its time,
+    // shots, position, and per channel the background (as profile.latest's) and the mean
+    // signal of the 5 bins around each of `ranges_m` (null beyond the record).
+    [[nodiscard]] boost::json::object profile_summary(const std::vector<double>& ranges_m) const;
     // focus.last_scan: the profiles of the last focus fit of a calibration (or of
     // focus.align's), each beside the fitted model over the fit window.
     [[nodiscard]] boost::json::object last_scan(std::size_t max_points) const;

@@ -151,6 +151,48 @@ json::object Instrument::latest_profile(std::size_t max_points) const {
     return r;
 }
 
+json::object Instrument::profile_summary(const std::vector<double>& ranges_m) const {
+    json::object r;
+    if (!last_profile_) return r;
+    const drivers::AcquiredProfile& p = *last_profile_->profile;
+    r["profile_time"] = iso_time(p.end);
+    r["kind"] = to_string(last_profile_->kind);
+    r["shots"] = p.shots;
+    r["dark"] = last_profile_->dark;
+    r["position_um"] = optional_number(last_profile_->position_um);
+    r["ranges_m"] = json::value_from(ranges_m);
+    json::array out;
+    for (const auto& c : channels_of(p)) {
+        json::object o;
+        o["name"] = c.name;
+        o["unit"] = c.photon_counting ? "counts" : "mV";
+        const std::size_t n = c.values.size();
+        const std::size_t from = n - n / 8;  // the background window, as profile.latest's
+        double mean = 0.0;
+        for (std::size_t i = from; i < n; ++i) mean += c.values[i];
+        o["background"] = n > from ? finite_or_null(mean / static_cast<double>(n - from))
+                                   : json::value(nullptr);
+        json::array signal;
+        for (const double range : ranges_m) {
+            const double at = (range - p.first_bin_range_m) / p.bin_width_m;
+            if (!(at >= 0.0) || !(at < static_cast<double>(n))) {
+                signal.emplace_back(nullptr);
+                continue;
+            }
+            const auto centre = static_cast<std::size_t>(at);
+            const std::size_t lo = centre >= 2 ? centre - 2 : 0;
+            const std::size_t hi = std::min(n, centre + 3);
+            double sum = 0.0;
+            for (std::size_t i = lo; i < hi; ++i) sum += c.values[i];
+            signal.push_back(finite_or_null(sum / static_cast<double>(hi - lo)));
+        }
+        o["signal"] = std::move(signal);
+        out.push_back(std::move(o));
+    }
+    r["channels"] = std::move(out);
+    return r;
+}
+
 void Instrument::remember_scan(const model::FocusFit& fit) {
     if (!op_ || op_->profiles.empty() || fit.profiles.size() != op_->profiles.size()) return;
     LastScan scan;

@@ -27,9 +27,10 @@
 #include <thread>
 
 #include "api_server.hpp"
-#include "web_server.hpp"
 #include "instrument.hpp"
 #include "methods.hpp"
+#include "mqtt_bridge.hpp"
+#include "web_server.hpp"
 #include "persistence.hpp"
 
 #ifndef LIDAR_VERSION
@@ -136,13 +137,13 @@ void notify(const std::string& what) {
 int check_config(const Options& opt) {
     try {
         const lidar::config::Config cfg = lidar::config::load(*opt.check, opt.overrides);
-        if ((cfg.api.tcp_enabled || cfg.web.enabled) && !cfg.api.operator_token_file.empty()) {
-            try {
+        try {
+            if ((cfg.api.tcp_enabled || cfg.web.enabled) && !cfg.api.operator_token_file.empty())
                 (void)lidar::daemon::read_operator_token(cfg.api.operator_token_file);
-            } catch (const std::exception& e) {
-                std::fprintf(stderr, "lidar-focusd: %s: %s\n", opt.check->c_str(), e.what());
-                return 2;
-            }
+            if (cfg.mqtt.enabled) lidar::daemon::MqttBridge::check_files(cfg.mqtt);
+        } catch (const std::exception& e) {
+            std::fprintf(stderr, "lidar-focusd: %s: %s\n", opt.check->c_str(), e.what());
+            return 2;
         }
     } catch (const lidar::config::ConfigError& e) {
         std::fprintf(stderr, "lidar-focusd: %s\n", e.what());
@@ -267,17 +268,22 @@ int main(int argc, char** argv) {
     lidar::daemon::ApiServer api(io, cfg, methods);
     lidar::daemon::WebServer web(io, cfg, api);
     std::unique_ptr<lidar::daemon::Instrument> instrument;
+    std::unique_ptr<lidar::daemon::MqttBridge> mqtt;  // [mqtt] enabled: fleet telemetry
     try {
         instrument = std::make_unique<lidar::daemon::Instrument>(
             cfg, io,
-            [&api](std::string_view method, boost::json::object params,
-                   lidar::daemon::SessionId origin) { api.broadcast(method, params, origin); },
+            [&api, &mqtt](std::string_view method, boost::json::object params,
+                          lidar::daemon::SessionId origin) {
+                api.broadcast(method, params, origin);
+                if (mqtt) mqtt->notify(method, params);
+            },
             *store);
     } catch (const std::exception& e) {
         spdlog::critical("devices: {}", e.what());
         return 1;
     }
     lidar::daemon::register_methods(methods, api, *instrument, cfg);
+    if (cfg.mqtt.enabled) mqtt = std::make_unique<lidar::daemon::MqttBridge>(io, cfg, *instrument, api);
 
     LoopWatch watch(io, *instrument, api);
 
@@ -286,6 +292,7 @@ int main(int argc, char** argv) {
         if (ec) return;
         spdlog::info("signal {}: stopping", sig);
         notify("STOPPING=1");
+        if (mqtt) mqtt->stop();  // $state "disconnected", before the devices stop
         web.stop();
         api.stop();
         instrument->shutdown();
@@ -301,6 +308,7 @@ int main(int argc, char** argv) {
         try {
             api.start();
             if (cfg.web.enabled) web.start();
+            if (mqtt) mqtt->start();
         } catch (const std::exception& e) {
             spdlog::critical("{}", e.what());
             status = 1;
@@ -314,6 +322,7 @@ int main(int argc, char** argv) {
     });
     io.run();
     watch.stop();
+    mqtt.reset();
     instrument.reset();  // joins the drivers' threads: stage halted, trigger released
     spdlog::info("stopped");
     return status;

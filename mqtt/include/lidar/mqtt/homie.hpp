@@ -21,7 +21,7 @@
 
 namespace lidar::mqtt {
 
-inline constexpr std::string_view kHomieVersion = "4.0";
+inline constexpr std::string_view kHomieVersion = "4.0.0";  // $homie: the convention's version
 
 // One Homie property: <node>/<id> and its attributes.
 struct Property {
