@@ -173,7 +173,8 @@ void MqttBridge::Impl::on_connect() {
         spdlog::warn("mqtt: {} events and summaries were dropped while the broker was away "
                      "(queue_size {})",
                      e["dropped"].as_uint64(), cfg.mqtt.queue_size);
-        event("events/queue", std::move(e));
+        // Part of the birth, ahead of the queue: in the queue it would push out an event.
+        client->publish_now(device.json_message("events/queue", std::move(e)));
     }
 }
 

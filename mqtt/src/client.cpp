@@ -210,7 +210,7 @@ void Client::Impl::arm_misc() {
         // The keepalive: a PINGREQ when due, the connection dropped when the broker has not
         // answered within keepalive_s (also a CONNACK that never came).
         const int rc = mosquitto_loop_misc(self->m);
-        if (rc == MOSQ_ERR_NO_CONN && self->phase != Phase::stopped) {
+        if (rc != MOSQ_ERR_SUCCESS || mosquitto_socket(self->m) < 0) {
             self->lost(fmt::format("no answer from the broker within the keepalive of {} s",
                                    self->opt.keepalive_s));
             return;
@@ -336,7 +336,9 @@ void Client::Impl::connected_now() {
 void Client::Impl::on_connect_cb(mosquitto*, void* obj, int rc) {
     auto* self = static_cast<Impl*>(obj);
     if (rc != 0) {
-        self->refusal = fmt::format("the broker refused the connection: {}", mosquitto_connack_string(rc));
+        std::string why = mosquitto_connack_string(rc);
+        while (!why.empty() && why.back() == '.') why.pop_back();
+        self->refusal = "the broker refused the connection: " + why;
         return;
     }
     // Out of libmosquitto's callback: what on_connect publishes is then written at once.

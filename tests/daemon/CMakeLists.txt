@@ -16,11 +16,12 @@ lidar_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 LABELS daemon unit)
 # daemon_e2e_tests: the real lidar-focusd binary on simulated hardware, through its socket.
 add_executable(daemon_e2e_tests
   e2e_test.cpp safety_e2e_test.cpp durability_e2e_test.cpp api_limits_e2e_test.cpp
-  align_e2e_test.cpp licel_e2e_test.cpp offline_e2e_test.cpp web_e2e_test.cpp
+  align_e2e_test.cpp licel_e2e_test.cpp offline_e2e_test.cpp web_e2e_test.cpp mqtt_e2e_test.cpp
   ../drivers/licel/server_process.cpp)
 target_link_libraries(daemon_e2e_tests PRIVATE lidar::proto lidar::formats GTest::gtest_main)
 # lidar-sim-licel as a child process (tests/drivers/licel/server_process.*).
-target_include_directories(daemon_e2e_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/drivers)
+target_include_directories(daemon_e2e_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/drivers
+                           ${PROJECT_SOURCE_DIR}/tests/support)
 target_compile_definitions(daemon_e2e_tests PRIVATE
   LIDAR_BIN_DIR="${LIDAR_OUTPUT_DIRECTORY}" LIDAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(daemon_e2e_tests lidar-focusd lidar-sim-licel lidar-model)
@@ -57,4 +58,9 @@ lidar_discover_tests(daemon_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 30
        Align.IsRefusedUntilArmedAndEveryAxisItMovesIsTrustedAndIsCancellable
        Align.WithRealignALateralAlarmOfTheMonitorStartsTheAlignmentByItself
        WebSocket.PushesEachProfileAndTheCalibrationsScanBesideItsFittedModel
+       Mqtt.ACalibrationsResultArrivesAsAnEventAndAsRetainedState
+       Mqtt.ASilentOrFrozenBrokerNeverDelaysTheApiOrTheLaser
+       Mqtt.AWrongPasswordOrAFailedTlsHandshakeIsLoggedAndRetried
+       Mqtt.ATlsBrokerIsVerifiedAgainstTheConfiguredCa
+       Mqtt.TheBrokersAclKeepsCommandsFromClientsWithoutTheRight
        WebSocket.PushesTheStatusAtMostOnceASecondWhileItChanges)
