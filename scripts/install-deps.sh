@@ -10,6 +10,7 @@ packages=(
   libmodbus-dev libusb-1.0-0-dev libgpiod-dev libspdlog-dev libfmt-dev
   libtomlplusplus-dev libsystemd-dev libnetcdf-dev netcdf-bin python3-netcdf4
   socat python3-pymodbus python3-serial python3-serial-asyncio
+  libmosquitto-dev mosquitto mosquitto-clients openssl
   chromium
 )
 

@@ -85,6 +85,8 @@ NOT_QUANTITIES = {
     "message", "reason", "step", "what", "error", "fault", "source", "toml", "token", "note",
     "actuator", "name", "polarisation", "dark", "channel", "licel", "dataset", "config",
     "channels", "out_dir", "overwrite", "address", "allowed_origins", "unit",
+    "instrument_id", "topic_prefix", "username", "password_file", "tls_ca_file", "tls_cert_file",
+    "tls_key_file", "command_token_file", "commands", "publish_profiles",
     # objects and arrays that group fields
     "stage", "axes", "laser", "digitizer", "calibration", "calibrations", "monitor", "cusum",
     "thresholds", "events", "subscribed", "sim_truth", "mechanisms", "result", "alignment",
