@@ -4,6 +4,7 @@
 #include <boost/json/array.hpp>
 #include <boost/json/object.hpp>
 #include <boost/json/serialize.hpp>
+#include <cmath>
 #include <cstdlib>
 #include <lidar/mqtt/fleet.hpp>
 #include <lidar/mqtt/homie.hpp>
@@ -29,10 +30,12 @@ bool Fleet::take(std::string_view topic, std::string_view payload) {
     const std::string_view path = rest.substr(slash + 1);
     if (path.empty()) return false;
     auto& device = devices_[std::string(id)];
-    if (payload.empty())
+    if (payload.empty()) {
         device.erase(std::string(path));  // a retained value cleared
-    else
+        if (device.empty()) devices_.erase(std::string(id));  // the whole device removed
+    } else {
         device[std::string(path)] = std::string(payload);
+    }
     return true;
 }
 
@@ -44,7 +47,7 @@ std::optional<double> as_number(const std::map<std::string, std::string, std::le
     if (it == d.end() || it->second.empty()) return std::nullopt;
     char* end = nullptr;
     const double x = std::strtod(it->second.c_str(), &end);
-    if (end == nullptr || *end != '\0') return std::nullopt;
+    if (end == nullptr || *end != '\0' || !std::isfinite(x)) return std::nullopt;  // "nan", "inf"
     return x;
 }
 

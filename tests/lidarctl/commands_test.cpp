@@ -1,7 +1,8 @@
 // lidarctl's command table (tools/lidarctl/commands.hpp) against the daemon's method registry,
 // built as main() builds it on simulated hardware: every command calls a method the daemon
 // has, awaits it as the method completes, and each of its options and arguments sets a
-// parameter of that method, of a matching type.
+// parameter of that method, of a matching type. A command without a method (fleet) talks to
+// no daemon: it awaits nothing and its options set no parameter.
 #include "commands.hpp"
 
 #include <gtest/gtest.h>
@@ -52,6 +53,11 @@ TEST_F(LidarctlCommands, EachCommandCallsAMethodOfTheDaemonAsItCompletes) {
     for (const ctl::Command& c : ctl::commands()) {
         EXPECT_TRUE(names.insert(c.name).second) << c.name << ": listed twice";
         EXPECT_NE(c.run, nullptr) << c.name;
+        if (c.method.empty()) {
+            EXPECT_EQ(c.completion, proto::Completion::reply)
+                << "lidarctl " << c.name << " calls no method, so it can await none";
+            continue;
+        }
         const proto::MethodSpec* m = daemon_.methods().find(c.method);
         if (m == nullptr) {
             ADD_FAILURE() << "lidarctl " << c.name << " calls " << c.method
@@ -96,6 +102,24 @@ TEST_F(LidarctlCommands, EachOptionAndArgumentSetsAParameterOfItsMethod) {
                                                   << c.method << "'s required " << p.name;
         }
     }
+}
+
+TEST_F(LidarctlCommands, ACommandWithoutAMethodTakesOnlyOptionsBoundToNothing) {
+    std::set<std::string_view> local;
+    for (const ctl::Command& c : ctl::commands()) {
+        if (!c.method.empty()) continue;
+        local.insert(c.name);
+        for (const ctl::Binding& b : c.bindings) {
+            if (b.source.empty()) continue;
+            const std::string what =
+                "lidarctl " + std::string(c.name) + " " + std::string(b.source);
+            EXPECT_TRUE(b.is_option()) << what << ": a command without a method takes options only";
+            EXPECT_TRUE(b.param.empty()) << what << ": bound to " << b.param << " of no method";
+            EXPECT_NE(c.usage.find(b.source), std::string_view::npos)
+                << what << ": not in the usage '" << c.usage << "'";
+        }
+    }
+    EXPECT_EQ(local.count("fleet"), 1U) << "lidarctl fleet asks an MQTT broker, not the daemon";
 }
 
 TEST_F(LidarctlCommands, TheTargetModesAreTheDaemons) {

@@ -87,6 +87,8 @@ NOT_QUANTITIES = {
     "channels", "out_dir", "overwrite", "address", "allowed_origins", "unit",
     "instrument_id", "topic_prefix", "username", "password_file", "tls_ca_file", "tls_cert_file",
     "tls_key_file", "command_token_file", "commands", "publish_profiles",
+    # lidarctl fleet: the broker's address, the base topic, the login, a flag
+    "mqtt", "prefix", "user", "tls_ca", "watch",
     # objects and arrays that group fields
     "stage", "axes", "laser", "digitizer", "calibration", "calibrations", "monitor", "cusum",
     "thresholds", "events", "subscribed", "sim_truth", "mechanisms", "result", "alignment",

@@ -21,6 +21,7 @@
 #include "commands.hpp"
 #include "connection.hpp"
 #include "errors.hpp"
+#include "fleet.hpp"
 #include "options.hpp"
 #include "progress.hpp"
 
@@ -790,6 +791,10 @@ int cmd_config(Context& c) {
     return kExitOk;
 }
 
+int cmd_fleet(Context& c) {
+    return run_fleet(c.line, c.out, c.err, c.timeout, c.json_output);
+}
+
 constexpr std::size_t kMany = 1000;
 
 using proto::Completion;
@@ -927,6 +932,14 @@ constexpr auto kCommands = std::to_array<Command>({
      .method = "config.get",
      .summary = "the daemon's configuration (TOML)",
      .run = cmd_config},
+    {.name = "fleet",
+     .usage = "--mqtt HOST:PORT [--watch] [--prefix P] [--user NAME] [--password-file FILE] "
+              "[--tls-ca FILE]",
+     .bindings = {{{"--mqtt"}, {"--watch"}, {"--prefix"}, {"--user"}, {"--password-file"},
+                   {"--tls-ca"}}},
+     .summary = "every instrument on an MQTT broker, from what the daemons publish there "
+                "(asks the broker, not lidar-focusd)",
+     .run = cmd_fleet},
 });
 
 constexpr auto kTargetModes =

@@ -2,7 +2,8 @@
 // completes, and which of its options and arguments become which of the method's
 // parameters. app.cpp builds every request from it; tests/lidarctl checks it against the
 // daemon's method registry, so that a command cannot call a method or send a parameter that
-// the daemon does not have.
+// the daemon does not have. A command without a method (fleet, which asks an MQTT broker)
+// does not talk to the daemon: its bindings only name the options it takes.
 #pragma once
 
 #include <array>
@@ -41,11 +42,12 @@ struct Command {
     std::string_view usage{};  ///< arguments and options after the name
     std::size_t min_args = 0;
     std::size_t max_args = 0;
-    std::string_view method{};  ///< the daemon method the command calls
+    std::string_view method{};  ///< the daemon method the command calls; empty: none
     /// How that method ends: a long operation is awaited through its notifications.
     proto::Completion completion = proto::Completion::reply;
-    /// Every option the command takes, and its arguments; empty entries at the end.
-    std::array<Binding, 4> bindings{};
+    /// Every option the command takes, and its arguments; empty entries at the end. (A
+    /// command without a method binds its options to no parameter.)
+    std::array<Binding, 6> bindings{};
     std::string_view summary{};
     int (*run)(Context&) = nullptr;
 };

@@ -33,6 +33,12 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
     {"--limit-um", "U", "lateral offset limit of focus align, um (default: the configured)"},
     {"--z-m", "Z1,Z2,...", "ranges, m"},
     {"--q-um", "Q", "fiber offset q from the infinity focus, um"},
+    {"--mqtt", "HOST:PORT", "fleet: the MQTT broker the instruments publish to ([IPv6]:PORT)"},
+    {"--watch", "", "fleet: keep running, print the table again when it changes"},
+    {"--prefix", "P", "fleet: the base topic the instruments publish under (default homie)"},
+    {"--user", "NAME", "fleet: user name at the broker"},
+    {"--password-file", "FILE", "fleet: the broker password (first line of FILE; with --user)"},
+    {"--tls-ca", "FILE", "fleet: TLS to the broker, its certificate verified against this CA"},
 });
 
 constexpr auto kGlobal = std::to_array<std::string_view>(
