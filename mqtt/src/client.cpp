@@ -13,6 +13,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/posix/stream_descriptor.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -20,7 +21,7 @@
 #include <cstring>
 #include <deque>
 #include <lidar/mqtt/client.hpp>
-#include <map>
+#include <unordered_map>
 #include <mutex>
 #include <random>
 #include <stdexcept>
@@ -71,7 +72,13 @@ struct Client::Impl : std::enable_shared_from_this<Impl> {
     std::thread connector;
     std::chrono::milliseconds backoff;
     std::mt19937 rng;
-    std::map<std::string, std::string> pending_state;  // retained: the newest per topic
+    // Retained messages waiting for a slow broker: the newest value of each topic, sent in
+    // the order the topics were first published (a $state after the values it sums up).
+    std::unordered_map<std::string, std::string> pending_state;
+    std::deque<std::string> pending_order;
+    // Keeps the loop running while the connect runs on its thread (no other work may be
+    // queued on the loop meanwhile).
+    std::optional<asio::executor_work_guard<asio::io_context::executor_type>> work;
     std::deque<Message> queue;
     std::size_t inflight = 0;
     std::uint64_t dropped = 0;
@@ -140,6 +147,7 @@ void Client::Impl::create() {
 
 void Client::Impl::begin_connect() {
     phase = Phase::connecting;
+    work.emplace(io.get_executor());
     refusal.clear();
     log_line.clear();
     if (connector.joinable()) connector.join();  // the last one has posted its result
@@ -153,6 +161,7 @@ void Client::Impl::begin_connect() {
 }
 
 void Client::Impl::connect_returned(int rc, int err) {
+    work.reset();
     if (phase != Phase::connecting) return;
     if (rc != MOSQ_ERR_SUCCESS) {
         errno = err;
@@ -250,6 +259,7 @@ void Client::Impl::lost(std::string why) {
     if (mosquitto_socket(m) >= 0) mosquitto_disconnect(m);  // our own timeout: drop it
     inflight = 0;
     pending_state.clear();  // the birth republishes the state
+    pending_order.clear();
     phase = Phase::waiting;
     last_error = why;
     std::uniform_real_distribution<double> jitter(0.8, 1.2);
@@ -302,10 +312,11 @@ void Client::Impl::enqueue(Message msg) {
 
 void Client::Impl::drain() {
     while (phase == Phase::connected && room()) {
-        if (!pending_state.empty()) {
-            auto it = pending_state.begin();
+        if (!pending_order.empty()) {
+            auto it = pending_state.find(pending_order.front());
             Message msg{it->first, std::move(it->second), true};
             pending_state.erase(it);
+            pending_order.pop_front();
             if (!send(msg)) break;
         } else if (!queue.empty()) {
             if (!send(queue.front())) break;
@@ -323,6 +334,7 @@ void Client::Impl::connected_now() {
     backoff = opt.backoff_min;
     inflight = 0;
     pending_state.clear();
+    pending_order.clear();
     if (connections > 1)
         spdlog::info("{}: connected to {} again (connection {})", opt.log_name, endpoint(), connections);
     else
@@ -395,20 +407,33 @@ void Client::stop(std::optional<Message> last, std::chrono::milliseconds flush) 
     i.retry.cancel();
     i.misc.cancel();
     if (i.connector.joinable()) i.connector.join();
+    i.work.reset();
     i.close_descriptor();
     if (i.m == nullptr || mosquitto_socket(i.m) < 0) return;
     if (was_connected && last) i.send(*last);
-    mosquitto_disconnect(i.m);
-    // Shutdown only: give the socket up to `flush` to take the last state and DISCONNECT.
+    // Shutdown only, within `flush`: first until the broker has acknowledged what it was
+    // sent (Mosquitto takes a PUBACK it cannot deliver to a closed socket for a failed
+    // connection, and then publishes the will), then until DISCONNECT is written.
     const auto deadline = std::chrono::steady_clock::now() + flush;
-    while (mosquitto_socket(i.m) >= 0 && mosquitto_want_write(i.m)) {
-        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-            deadline - std::chrono::steady_clock::now());
-        if (left.count() <= 0) break;
-        pollfd p{mosquitto_socket(i.m), POLLOUT, 0};
-        if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
-        if (mosquitto_loop_write(i.m, 1) != MOSQ_ERR_SUCCESS) break;
-    }
+    const auto pump = [&](bool acknowledged) {
+        while (mosquitto_socket(i.m) >= 0 &&
+               (mosquitto_want_write(i.m) || (acknowledged && i.inflight > 0))) {
+            const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+                deadline - std::chrono::steady_clock::now());
+            if (left.count() <= 0) return;
+            const bool out = mosquitto_want_write(i.m);
+            pollfd p{mosquitto_socket(i.m), static_cast<short>(POLLIN | (out ? POLLOUT : 0)), 0};
+            if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) return;
+            if ((p.revents & POLLOUT) != 0 && mosquitto_loop_write(i.m, 1) != MOSQ_ERR_SUCCESS) return;
+            if ((p.revents & (POLLIN | POLLHUP | POLLERR)) != 0 &&
+                mosquitto_loop_read(i.m, 1) != MOSQ_ERR_SUCCESS)
+                return;
+        }
+    };
+    if (was_connected) pump(true);
+    if (mosquitto_socket(i.m) < 0) return;
+    mosquitto_disconnect(i.m);
+    pump(false);
 }
 
 void Client::publish(Message m) {
@@ -418,15 +443,17 @@ void Client::publish(Message m) {
         if (!m.retain) i.enqueue(std::move(m));  // the state: the birth republishes it
         return;
     }
-    if (i.queue.empty() && i.pending_state.empty() && i.room()) {
+    if (i.queue.empty() && i.pending_order.empty() && i.room()) {
         if (i.send(m)) {
             i.arm_write();
             return;
         }
     }
-    if (m.retain)
-        i.pending_state[m.topic] = std::move(m.payload);
-    else
+    if (m.retain) {
+        const auto [it, added] = i.pending_state.try_emplace(m.topic);
+        if (added) i.pending_order.push_back(m.topic);
+        it->second = std::move(m.payload);
+    } else
         i.enqueue(std::move(m));
     i.drain();
 }

@@ -206,6 +206,9 @@ TEST(Mqtt, BirthAndRetainedStateArriveAndFollowHomie) {
     const auto last = after.wait(kBase + "/$state", 3s);
     ASSERT_TRUE(last);
     EXPECT_EQ(last->payload, "disconnected");
+    // Not the will: the broker saw a clean DISCONNECT.
+    EXPECT_FALSE(late.wait(kBase + "/$state", 500ms, [](const std::string& p) { return p == "lost"; }))
+        << broker.log();
 }
 
 TEST(Mqtt, ACalibrationsResultArrivesAsAnEventAndAsRetainedState) {
