@@ -307,13 +307,14 @@ void Instrument::latch_fault(const drivers::Error& error, const std::string& whe
     if (dev_->digitizer) dev_->digitizer->cancel();
     const bool first = !fault_;
     if (first) {
-        fault_ = drivers::make_error(error.code, where + ": " + error.describe());
-        spdlog::error("fault latched: {}", fault_->message);
+        // The message, not describe(): the fault's own describe() adds the category once.
+        fault_ = drivers::make_error(error.code, where + ": " + error.message);
+        spdlog::error("fault latched: {}", fault_->describe());
         emit("fault", error_json(*fault_));
     }
     if (op_ && !op_->saving) {
         op_->cancelled = true;
-        finish_operation(rpc(proto::kFaultLatched, "fault: " + fault_->message));
+        finish_operation(rpc(proto::kFaultLatched, "fault: " + fault_->describe()));
     }
     set_state_from_conditions("fault");
 }
@@ -352,7 +353,7 @@ void Instrument::clear_fault(std::function<void(proto::Result<json::object>)> re
             return;
         }
         if (fault_) {
-            spdlog::info("fault cleared: {}", fault_->message);
+            spdlog::info("fault cleared: {}", fault_->describe());
             fault_.reset();
             set_state_from_conditions("fault cleared");
         }
@@ -519,7 +520,7 @@ void Instrument::finish_operation(proto::Result<json::object> result) {
 std::optional<RpcError> Instrument::refuse_new_operation() const {
     if (fault_)
         return rpc(proto::kFaultLatched,
-                   "fault latched: " + fault_->message + "; fault.clear first");
+                   "fault latched: " + fault_->describe() + "; fault.clear first");
     if (op_)
         return rpc(proto::kBusy,
                    "a " + op_->name() + " runs (operation " + std::to_string(op_->id) + ")");

@@ -12,7 +12,7 @@ proto::Result<json::object> Instrument::stage_move(const std::string& axis_name,
                    "parameter 'axis': no axis '" + axis_name + "' on this stage");
     if (fault_)
         return rpc(proto::kFaultLatched,
-                   "fault latched: " + fault_->message + "; fault.clear first");
+                   "fault latched: " + fault_->describe() + "; fault.clear first");
     if (op_)
         return rpc(proto::kBusy,
                    "a " + op_->name() + " runs (operation " + std::to_string(op_->id) + ")");
@@ -118,7 +118,7 @@ void Instrument::stage_sync(const std::string& axis_name, std::optional<double> 
     }
     if (fault_) {
         reply(
-            rpc(proto::kFaultLatched, "fault latched: " + fault_->message + "; fault.clear first"));
+            rpc(proto::kFaultLatched, "fault latched: " + fault_->describe() + "; fault.clear first"));
         return;
     }
     if (op_) {
@@ -151,7 +151,7 @@ void Instrument::stage_sync(const std::string& axis_name, std::optional<double> 
 proto::Result<json::object> Instrument::laser_arm() {
     if (fault_)
         return rpc(proto::kFaultLatched,
-                   "fault latched: " + fault_->message + "; fault.clear first");
+                   "fault latched: " + fault_->describe() + "; fault.clear first");
     if (dev_->trigger->status().inhibited)
         return rpc(proto::kSafetyInterlock, "laser inhibit asserted: cannot arm");
     if (Status st = dev_->trigger->arm(); !st) return trigger_rpc(st.error());
@@ -174,7 +174,7 @@ proto::Result<json::object> Instrument::laser_start(std::optional<double> rate_h
     if (op_) return rpc(proto::kBusy, "a " + op_->name() + " runs: it controls the pulse train");
     if (fault_)
         return rpc(proto::kFaultLatched,
-                   "fault latched: " + fault_->message + "; fault.clear first");
+                   "fault latched: " + fault_->describe() + "; fault.clear first");
     if (Status st = dev_->trigger->start(rate_hz.value_or(cfg_.acquisition.rate_hz)); !st)
         return trigger_rpc(st.error());
     set_state_from_conditions("pulse train started");

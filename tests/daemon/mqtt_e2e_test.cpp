@@ -261,6 +261,41 @@ TEST(Mqtt, ACalibrationsResultArrivesAsAnEventAndAsRetainedState) {
     }));
 }
 
+TEST(Mqtt, AFaultIsAnEventAndPutsTheDeviceInAlertUntilCleared) {
+    REQUIRE_MOSQUITTO();
+    MosquittoBroker broker;
+    ASSERT_EQ(broker.start(), "");
+    const fs::path dir = temp_dir("mqtt-fault");
+    Daemon d(dir, mqtt_args(broker.port()));
+    Sub sub(dir, broker.port(), kBase + "/#");
+    ASSERT_TRUE(sub.wait(kBase + "/$state", 5s, [](const std::string& p) { return p == "ready"; })) << d.log();
+    Client c(d.socket());
+    ASSERT_TRUE(inject_stage_fault(c, "alarm"));
+    const auto event = sub.wait(kBase + "/events/fault", 5s);
+    ASSERT_TRUE(event) << d.log();
+    const std::string message(parse_object(event->payload).at("message").as_string());
+    EXPECT_NE(message.find("controller alarm"), std::string::npos) << message;
+    // The category once: the latched fault's message does not repeat it.
+    const std::string category = "(lidar.driver: controller alarm)";
+    EXPECT_EQ(message.find(category), message.rfind(category)) << message;
+    EXPECT_TRUE(sub.wait(kBase + "/$state", 5s, [](const std::string& p) { return p == "alert"; }));
+    EXPECT_TRUE(sub.wait(kBase + "/instrument/fault", 5s, [&](const std::string& p) { return p == message; }));
+    EXPECT_TRUE(sub.wait(kBase + "/instrument/state", 5s, [](const std::string& p) { return p == "fault"; }));
+    const json::object status = c.call("status.get").at("result").as_object();
+    EXPECT_EQ(status.at("fault").at("message").as_string(), message);
+    ASSERT_TRUE(c.call("fault.clear").contains("result"));
+    EXPECT_TRUE(sub.wait(kBase + "/instrument/fault", 5s, [](const std::string& p) { return p.empty(); }));
+    const auto states = [&] {
+        std::vector<std::string> v;
+        for (const Seen& x : sub.all())
+            if (x.topic == kBase + "/$state") v.push_back(x.payload);
+        return v;
+    };
+    const auto until = Clock::now() + 5s;
+    while (states().back() != "ready" && Clock::now() < until) std::this_thread::sleep_for(50ms);
+    EXPECT_EQ(states().back(), "ready");
+}
+
 TEST(Mqtt, KillNineDeliversTheLastWillWithinTheKeepalive) {
     REQUIRE_MOSQUITTO();
     MosquittoBroker broker;
