@@ -10,6 +10,7 @@
 #include <lidar/mqtt/homie.hpp>
 #include <lidar/proto/error_codes.hpp>
 #include <lidar/proto/message.hpp>
+#include <map>
 #include <optional>
 #include <string>
 
@@ -99,6 +100,8 @@ struct MqttBridge::Impl : std::enable_shared_from_this<Impl> {
     std::uint64_t dropped_reported = 0;
     std::optional<SessionId> session[2];  // [0] read-only, [1] operator
     std::size_t refusals_pending = 0;
+    // monitor/drift and monitor/message as last published ("" until known).
+    std::map<std::string, std::string> monitor_values{{"monitor/drift", ""}, {"monitor/message", ""}};
     bool stopped = false;
 
     void start();
@@ -159,6 +162,11 @@ void MqttBridge::Impl::on_connect() {
     for (const mqtt::Message& msg : device.values(status, unix_now(), true)) client->publish_now(msg);
     if (const auto v = device.set("instrument/dropped", std::to_string(client->dropped()), true))
         client->publish_now(*v);
+    // The monitor's values come from its notifications: the ones of this life of the daemon,
+    // or cleared (the broker may hold an earlier life's).
+    for (const auto& [path, value] : monitor_values) {
+        if (const auto v = device.set(path, value, true)) client->publish_now(*v);
+    }
     // Homie: "ready" once everything is published and the /set topics are subscribed.
     if (cfg.mqtt.commands) client->subscribe(device.command_topic(), cfg.mqtt.qos);
     homie_state = std::string(mqtt::Device::state_of(status));
@@ -206,6 +214,18 @@ void MqttBridge::Impl::notify(std::string_view method, const json::object& param
     if (method == "status.data") {
         publish_values(params, false);
     } else if (method == "state.changed") {
+        // The state at once, not with the next status.data (up to a second later): a daemon
+        // that vanishes within that second leaves its last state behind.
+        const auto state = params.find("state");
+        if (state != params.end() && state->value().is_string() && client->connected()) {
+            if (auto v = device.set("instrument/state", std::string(state->value().get_string())))
+                client->publish(std::move(*v));
+            const std::string_view homie = state->value() == "fault" ? "alert" : "ready";
+            if (homie != homie_state) {
+                homie_state = std::string(homie);
+                client->publish(device.state(homie_state));
+            }
+        }
         event("events/state", params);
     } else if (method == "fault") {
         event("events/fault", params);
@@ -215,13 +235,15 @@ void MqttBridge::Impl::notify(std::string_view method, const json::object& param
         const auto message = params.find("message");
         if (raised != params.end() && raised->value() == true && message != params.end() &&
             message->value().is_string()) {
-            if (auto v = device.set("monitor/message", std::string(message->value().get_string())))
+            monitor_values["monitor/message"] = std::string(message->value().get_string());
+            if (auto v = device.set("monitor/message", monitor_values["monitor/message"]))
                 client->publish(std::move(*v));
         }
     } else if (method == "monitor.cycle") {
         const auto drift = params.find("drift_um");
         if (drift != params.end() && drift->value().is_number()) {
-            if (auto v = device.set("monitor/drift", fmt::format("{:.2f}", drift->value().to_number<double>())))
+            monitor_values["monitor/drift"] = fmt::format("{:.2f}", drift->value().to_number<double>());
+            if (auto v = device.set("monitor/drift", monitor_values["monitor/drift"]))
                 client->publish(std::move(*v));
         }
     } else if (method == "operation.done") {

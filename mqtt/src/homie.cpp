@@ -260,6 +260,12 @@ std::vector<Message> Device::values(const json::object& status, double now_unix_
         if (refresh || new_time)
             put(out, "calibration/age",
                 t ? fmt::format("{:.0f}", std::max(0.0, now_unix_s - *t)) : std::string(), true);
+    } else {
+        // No calibration in this life of the daemon: what the broker may still hold from an
+        // earlier one is cleared.
+        for (const char* p : {"calibration/s0", "calibration/sigma", "calibration/verdict",
+                              "calibration/time", "calibration/age"})
+            put(out, p, std::string(), refresh);
     }
     if (const json::object* mon = object_at(status, "monitor")) {
         put(out, "monitor/enabled", boolean(*mon, "enabled"), refresh);

@@ -161,6 +161,10 @@ TEST(Mqtt, BirthAndRetainedStateArriveAndFollowHomie) {
     MosquittoBroker broker;
     ASSERT_EQ(broker.start(), "");
     const fs::path dir = temp_dir("mqtt-birth");
+    // What an earlier life of the instrument left on the broker: this one has no calibration
+    // and no monitor cycle yet, so the birth clears them.
+    publish(broker.port(), kBase + "/calibration/s0", "999.00", {"-r"});
+    publish(broker.port(), kBase + "/monitor/drift", "7.00", {"-r"});
     Daemon d(dir, mqtt_args(broker.port()));
     // A subscriber that comes later gets the whole device from the retained messages.
     std::this_thread::sleep_for(1s);
@@ -194,6 +198,8 @@ TEST(Mqtt, BirthAndRetainedStateArriveAndFollowHomie) {
     EXPECT_EQ(late.wait(kBase + "/laser/armed", 2s)->payload, "false");
     EXPECT_EQ(late.wait(kBase + "/stage/z-trusted/$datatype", 2s)->payload, "boolean");
     EXPECT_EQ(late.wait(kBase + "/stage/z-position/$unit", 2s)->payload, "µm");
+    EXPECT_EQ(late.count(kBase + "/calibration/s0"), 0U);
+    EXPECT_EQ(late.count(kBase + "/monitor/drift"), 0U);
     // A change is published at once (within the status notification's second).
     Client c(d.socket());
     ASSERT_TRUE(c.call("laser.arm").contains("result"));

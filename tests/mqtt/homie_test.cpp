@@ -121,6 +121,19 @@ TEST(Homie, ValuesArePublishedWhenTheyChangeAndAllOfThemAtARefresh) {
     EXPECT_EQ(d.values(s, now + 11, false).size() + 2, first.size());  // less uptime, pulses
 }
 
+TEST(Homie, WithoutACalibrationItsValuesAreCleared) {
+    Device d(options());
+    json::object s = status();
+    s["calibration"] = nullptr;
+    const auto v = by_topic(d.values(s, 0.0, true));
+    for (const char* p : {"s0", "sigma", "verdict", "time", "age"}) {
+        const auto it = v.find(std::string("homie/raman-1/calibration/") + p);
+        ASSERT_NE(it, v.end()) << p;
+        EXPECT_EQ(it->second.payload, "") << p;
+        EXPECT_TRUE(it->second.retain) << p;
+    }
+}
+
 TEST(Homie, AHostileStatusGivesEmptyValuesNotGarbage) {
     Device d(options());
     json::object s = status();
