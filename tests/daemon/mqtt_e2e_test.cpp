@@ -156,6 +156,18 @@ bool has_id(const std::string& payload, std::int64_t id) {
     return o.contains("id") && o.at("id").is_int64() && o.at("id").as_int64() == id;
 }
 
+// Arms the laser and acquires `n` short profiles, each to its operation.done.
+void arm_and_acquire(Client& c, int n) {
+    ASSERT_TRUE(c.call("laser.arm").contains("result"));
+    for (int i = 0; i < n; ++i) {
+        json::object p;
+        p["shots"] = 2000;
+        const json::object r = c.call("acquire.profile", p);
+        ASSERT_TRUE(r.contains("result")) << json::serialize(r);
+        ASSERT_TRUE(c.wait_note("operation.done", r.at("result").at("operation").as_int64(), 30s));
+    }
+}
+
 TEST(Mqtt, BirthAndRetainedStateArriveAndFollowHomie) {
     REQUIRE_MOSQUITTO();
     MosquittoBroker broker;
@@ -344,14 +356,8 @@ TEST(Mqtt, ABrokerRestartMidRunGetsABirthAgainAndTheDroppedCount) {
     // While the broker is away the instrument goes on: 5 acquisitions, 5 summaries and the
     // state events for a queue of 3.
     Client c(d.socket());
-    ASSERT_TRUE(c.call("laser.arm").contains("result"));
-    for (int i = 0; i < 5; ++i) {
-        json::object p;
-        p["shots"] = 2000;
-        const json::object r = c.call("acquire.profile", p);
-        ASSERT_TRUE(r.contains("result")) << json::serialize(r);
-        ASSERT_TRUE(c.wait_note("operation.done", r.at("result").at("operation").as_int64(), 30s));
-    }
+    arm_and_acquire(c, 5);
+    if (HasFatalFailure()) return;
     ASSERT_EQ(broker.start(persistent), "");  // the same port
     Sub sub(dir, broker.port(), kBase + "/#", observer);
     // The reconnection (backoff up to a few seconds) and a new birth.
@@ -404,12 +410,8 @@ TEST(Mqtt, ASilentOrFrozenBrokerNeverDelaysTheApiOrTheLaser) {
         Daemon d(dir / "silent", mqtt_args(ntohs(a.sin_port)));
         Client c(d.socket());
         ASSERT_TRUE(c.connected());
-        ASSERT_TRUE(c.call("laser.arm").contains("result"));
-        json::object p;
-        p["shots"] = 2000;
-        const json::object r = c.call("acquire.profile", p);
-        ASSERT_TRUE(r.contains("result")) << json::serialize(r);
-        ASSERT_TRUE(c.wait_note("operation.done", r.at("result").at("operation").as_int64(), 30s));
+        arm_and_acquire(c, 1);
+        if (HasFatalFailure()) return;
         EXPECT_LT(slowest_status(c, 50), 500ms);
         // libmosquitto's keepalive gives up on the CONNACK that never comes.
         const auto until = Clock::now() + 15s;
@@ -432,14 +434,8 @@ TEST(Mqtt, ASilentOrFrozenBrokerNeverDelaysTheApiOrTheLaser) {
     }
     ASSERT_EQ(::kill(broker.pid(), SIGSTOP), 0);
     Client c(d.socket());
-    ASSERT_TRUE(c.call("laser.arm").contains("result"));
-    for (int i = 0; i < 3; ++i) {
-        json::object p;
-        p["shots"] = 2000;
-        const json::object r = c.call("acquire.profile", p);
-        ASSERT_TRUE(r.contains("result")) << json::serialize(r);
-        ASSERT_TRUE(c.wait_note("operation.done", r.at("result").at("operation").as_int64(), 30s));
-    }
+    arm_and_acquire(c, 3);
+    if (HasFatalFailure()) return;
     EXPECT_LT(slowest_status(c, 50), 500ms);
     ASSERT_EQ(::kill(broker.pid(), SIGCONT), 0);
     Sub sub(dir, broker.port(), kBase + "/instrument/state");
