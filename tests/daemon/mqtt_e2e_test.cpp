@@ -314,6 +314,37 @@ TEST(Mqtt, AFaultIsAnEventAndPutsTheDeviceInAlertUntilCleared) {
     EXPECT_EQ(states().back(), "ready");
 }
 
+TEST(Mqtt, WholeProfilesArePublishedOnlyWhenConfigured) {
+    REQUIRE_MOSQUITTO();
+    MosquittoBroker broker;
+    ASSERT_EQ(broker.start(), "");
+    const fs::path dir = temp_dir("mqtt-profiles");
+    for (const bool profiles : {false, true}) {
+        Daemon d(dir / (profiles ? "on" : "off"),
+                 mqtt_args(broker.port(), {"--set", std::string("mqtt.publish_profiles=") + (profiles ? "true" : "false")}));
+        Sub sub(dir, broker.port(), kBase + "/acquisition/#");
+        Client c(d.socket());
+        arm_and_acquire(c, 1);
+        if (HasFatalFailure()) return;
+        ASSERT_TRUE(sub.wait(kBase + "/acquisition/summary", 5s)) << d.log();
+        const auto props = sub.wait(kBase + "/acquisition/$properties", 2s);
+        ASSERT_TRUE(props);
+        EXPECT_EQ(props->payload, profiles ? "summary,profile" : "summary");
+        const auto profile = sub.wait(kBase + "/acquisition/profile", profiles ? 5s : 1500ms);
+        ASSERT_EQ(profile.has_value(), profiles);
+        if (!profiles) continue;
+        // profile.data of the API: the same numbers as profile.latest with 1024 points.
+        const json::object o = parse_object(profile->payload);
+        ASSERT_TRUE(o.contains("channels")) << profile->payload.substr(0, 200);
+        json::object want;
+        want["max_points"] = 1024;
+        const json::object latest = c.call("profile.latest", want).at("result").as_object();
+        EXPECT_EQ(o.at("time"), latest.at("time"));
+        EXPECT_EQ(o.at("channels").as_array().at(0).at("values"), latest.at("channels").as_array().at(0).at("values"));
+        EXPECT_LE(o.at("channels").as_array().at(0).at("values").as_array().size(), 1024U);
+    }
+}
+
 TEST(Mqtt, KillNineDeliversTheLastWillWithinTheKeepalive) {
     REQUIRE_MOSQUITTO();
     MosquittoBroker broker;
