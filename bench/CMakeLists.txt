@@ -47,3 +47,6 @@ if(LIDAR_BUILD_TESTS)
   add_test(NAME soak.short COMMAND lidar-soak --hours 2 --time-scale 500 --seed 7)
   set_tests_properties(soak.short PROPERTIES LABELS acceptance TIMEOUT 300)
 endif()
+
+# mqtt_fleet_load: one MQTT broker, N simulated instruments (bench/mqtt/).
+add_subdirectory(mqtt)
