@@ -6,6 +6,7 @@
 #include <boost/json/parse.hpp>
 #include <boost/json/serialize.hpp>
 #include <chrono>
+#include <lidar/config/text_file.hpp>
 #include <lidar/mqtt/client.hpp>
 #include <lidar/mqtt/homie.hpp>
 #include <lidar/proto/error_codes.hpp>
@@ -13,6 +14,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include "mqtt_bridge.hpp"
 
@@ -124,6 +126,7 @@ struct MqttBridge::Impl : std::enable_shared_from_this<Impl> {
 
 void MqttBridge::Impl::start() {
     const config::MqttConfig& m = cfg.mqtt;
+    MqttBridge::check_files(m);
     mqtt::ClientOptions o;
     o.host = m.host;
     o.port = m.port;
@@ -352,6 +355,18 @@ void MqttBridge::notify(std::string_view method, const json::object& params) {
 void MqttBridge::check_files(const config::MqttConfig& m) {
     if (!m.password_file.empty()) (void)read_secret_file("mqtt: password file", m.password_file, 1);
     if (m.commands) (void)read_secret_file("mqtt: command token file", m.command_token_file, 16);
+    // The TLS files: libmosquitto would take a directory (fopen opens one) and fail only at
+    // the first handshake, and a FIFO would block the open.
+    for (const auto& [key, path] : {std::pair{"tls_ca_file", &m.tls_ca_file},
+                                    std::pair{"tls_cert_file", &m.tls_cert_file},
+                                    std::pair{"tls_key_file", &m.tls_key_file}}) {
+        if (path->empty()) continue;
+        try {
+            (void)config::read_regular_file(*path, 1U << 20U);
+        } catch (const config::FileError& e) {
+            throw std::runtime_error(std::string("mqtt: ") + key + " " + e.what());
+        }
+    }
 }
 
 }  // namespace lidar::daemon

@@ -3,6 +3,7 @@
 // mosquitto_pub) as independent peers. Skipped, with the reason, where Mosquitto is absent.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 
 #include <boost/json.hpp>
 #include <cmath>
@@ -707,6 +708,12 @@ TEST(Mqtt, BadMqttSettingsAreRefusedNamingTheKey) {
     EXPECT_EQ(check({"mqtt.enabled=true", "mqtt.instrument_id=x", "mqtt.username=u",
                      "mqtt.password_file=" + open_pw.string()}),
               2);
+    // TLS files that are not regular files: refused before anything starts.
+    const fs::path fifo = dir / "ca.fifo";
+    ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+    EXPECT_EQ(check({"mqtt.enabled=true", "mqtt.instrument_id=x", "mqtt.tls_ca_file=" + dir.string()}), 2);
+    EXPECT_EQ(check({"mqtt.enabled=true", "mqtt.instrument_id=x", "mqtt.tls_ca_file=" + fifo.string()}), 2);
+    EXPECT_EQ(check({"mqtt.enabled=true", "mqtt.instrument_id=x", "mqtt.tls_ca_file=" + (dir / "none.pem").string()}), 2);
     EXPECT_EQ(check({"mqtt.enabled=true", "mqtt.instrument_id=raman-1"}), 0);
 }
 
