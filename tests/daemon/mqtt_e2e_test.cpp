@@ -328,9 +328,10 @@ TEST(Mqtt, WholeProfilesArePublishedOnlyWhenConfigured) {
         arm_and_acquire(c, 1);
         if (HasFatalFailure()) return;
         ASSERT_TRUE(sub.wait(kBase + "/acquisition/summary", 5s)) << d.log();
-        const auto props = sub.wait(kBase + "/acquisition/$properties", 2s);
-        ASSERT_TRUE(props);
-        EXPECT_EQ(props->payload, profiles ? "summary,profile" : "summary");
+        // The first daemon's retained tree may reach the subscriber before this one's birth.
+        const std::string properties = profiles ? "summary,profile" : "summary";
+        EXPECT_TRUE(sub.wait(kBase + "/acquisition/$properties", 5s,
+                             [&](const std::string& p) { return p == properties; }));
         const auto profile = sub.wait(kBase + "/acquisition/profile", profiles ? 5s : 1500ms);
         ASSERT_EQ(profile.has_value(), profiles);
         if (!profiles) continue;
