@@ -63,18 +63,16 @@ target_compile_features(lidar_daemon_core PUBLIC cxx_std_20)
 # Boost.JSON is used header-only; lidar::proto compiles its implementation once
 # (proto/src/json_impl.cpp) and this library uses that copy.
 target_link_libraries(lidar_daemon_core
-  PUBLIC lidar::drivers lidar::formats lidar::config lidar::proto lidar::model lidar::mqtt Boost::headers
+  PUBLIC lidar::drivers lidar::formats lidar::config lidar::proto lidar::model lidar::mqtt lidar::version Boost::headers
          spdlog::spdlog)
-target_compile_definitions(lidar_daemon_core PRIVATE LIDAR_VERSION="${PROJECT_VERSION}")
 lidar_set_warnings(lidar_daemon_core)
 
 add_executable(lidar-focusd src/main.cpp)
 target_link_libraries(lidar-focusd PRIVATE lidar_daemon_core PkgConfig::LIBSYSTEMD)
-target_compile_definitions(lidar-focusd PRIVATE LIDAR_VERSION="${PROJECT_VERSION}")
 lidar_set_warnings(lidar-focusd)
 
-include(GNUInstallDirs)
-install(TARGETS lidar-focusd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# A daemon, run by systemd rather than by users: sbin (docs/DEPLOYMENT.md).
+install(TARGETS lidar-focusd RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 # GCC 12 reports -Wnull-dereference inside Boost.Asio's scheduler after inlining (not in
 # project code); the Licel driver's Asio files silence it the same way.
 target_compile_options(lidar_daemon_core PRIVATE -Wno-null-dereference)

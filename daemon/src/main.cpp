@@ -23,6 +23,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <lidar/config/config.hpp>
+#include <lidar/core/version.hpp>
 #include <lidar/proto/registry.hpp>
 #include <thread>
 
@@ -33,23 +34,23 @@
 #include "web_server.hpp"
 #include "persistence.hpp"
 
-#ifndef LIDAR_VERSION
-#define LIDAR_VERSION "0.0.0"
-#endif
 
 namespace {
 
 namespace asio = boost::asio;
 using namespace std::chrono_literals;
 
-constexpr const char* kUsage = R"(usage: lidar-focusd (--config FILE | --simulate) [options]
-       lidar-focusd --check-config FILE [--set KEY=VALUE]...
-       lidar-focusd --print-default-config
+// The layout is help2man's (man/CMakeLists.txt makes lidar-focusd(8) from it): "Usage:"
+// and "  or:" lines, an "Options:" heading, two spaces between an option and its text.
+constexpr const char* kUsage = R"(Usage: lidar-focusd (--config FILE | --simulate) [options]
+  or:  lidar-focusd --check-config FILE [--set KEY=VALUE]...
+  or:  lidar-focusd --print-default-config
 
 The control service of a fiber-coupled lidar receiver: drives the focus stage, fires the
 laser trigger, reads the digitizer, calibrates the fiber focus against the embedded
 capture-efficiency model, and serves the JSON-RPC API (lidarctl is its client).
 
+Options:
   --config FILE          run with this configuration (TOML)
   --simulate             run with the embedded default: every device simulated
   --set KEY=VALUE        override one configuration key (repeatable), e.g.
@@ -57,8 +58,10 @@ capture-efficiency model, and serves the JSON-RPC API (lidarctl is its client).
   --socket PATH          the API's Unix socket (overrides api.unix_socket)
   --state-dir DIR        calibration history and stage reference (overrides service.state_dir)
   --check-config FILE    validate FILE (and the overrides), print the verdict, exit 0 or 2
-  --print-default-config print the embedded default configuration and exit
-  --version, --help
+  --print-default-config
+                         print the embedded default configuration and exit
+  --version              print the version and git commit and exit
+  --help                 print this help and exit
 )";
 
 [[noreturn]] void usage_error(const std::string& what) {
@@ -87,7 +90,7 @@ Options parse(int argc, char** argv) {
             std::fputs(kUsage, stdout);
             std::exit(0);
         } else if (a == "--version") {
-            std::printf("lidar-focusd %s\n", LIDAR_VERSION);
+            std::printf("%s\n", lidar::version_line("lidar-focusd").c_str());
             std::exit(0);
         } else if (a == "--print-default-config") {
             std::fwrite(lidar::config::default_config_text().data(), 1,
@@ -245,7 +248,7 @@ int main(int argc, char** argv) {
     if (opt.socket) cfg.api.unix_socket = *opt.socket;
     if (opt.state_dir) cfg.state_dir = *opt.state_dir;
     setup_logging(cfg.logging);
-    spdlog::info("lidar-focusd {} starting with {}", LIDAR_VERSION, cfg.source);
+    spdlog::info("{} starting with {}", lidar::version_line("lidar-focusd"), cfg.source);
 
     asio::io_context io;
     std::optional<lidar::daemon::StateStore> store;

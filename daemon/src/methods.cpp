@@ -7,6 +7,7 @@
 
 #include <boost/json.hpp>
 #include <cstdint>
+#include <lidar/core/version.hpp>
 #include <lidar/proto/methods.hpp>
 #include <lidar/proto/params.hpp>
 #include <limits>
@@ -14,9 +15,6 @@
 #include <string>
 #include <vector>
 
-#ifndef LIDAR_VERSION
-#define LIDAR_VERSION "0.0.0"
-#endif
 
 namespace lidar::daemon {
 
@@ -52,10 +50,11 @@ std::string axis_of(const Args& a) {
 void add_version_and_session(MethodRegistry& r, ApiServer& server) {
     r.add({.name = "version.get",
            .access = Access::read_only,
-           .summary = "daemon version and API version"},
+           .summary = "daemon version, git commit and API version"},
           proto::at_once([](const json::object&, const CallContext&) {
               json::object o;
-              o["version"] = LIDAR_VERSION;
+              o["version"] = package_version();
+              o["commit"] = git_commit();
               o["api"] = proto::kApiVersion;
               return o;
           }));

@@ -18,10 +18,6 @@
 
 #include "mqtt_bridge.hpp"
 
-#ifndef LIDAR_VERSION
-#define LIDAR_VERSION "0.0.0"
-#endif
-
 namespace lidar::daemon {
 
 namespace asio = boost::asio;

@@ -1,6 +1,7 @@
 // The web front end (see web_server.hpp).
 #include "web_server.hpp"
 
+#include <lidar/core/version.hpp>
 #include <spdlog/spdlog.h>
 
 #include <boost/asio/ip/tcp.hpp>
@@ -30,7 +31,8 @@ using tcp = asio::ip::tcp;
 
 namespace {
 
-constexpr std::string_view kServer = "lidar-focusd/" LIDAR_VERSION;
+// "lidar-focusd/0.1.0": the version, not the commit (a client need not know more).
+const std::string kServer = "lidar-focusd/" + std::string(lidar::package_version());
 // The page runs its own script and style only: no inline code, no other origin.
 constexpr std::string_view kContentSecurityPolicy =
     "default-src 'self'; connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'; "

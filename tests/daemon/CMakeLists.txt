@@ -18,7 +18,8 @@ add_executable(daemon_e2e_tests
   e2e_test.cpp safety_e2e_test.cpp durability_e2e_test.cpp api_limits_e2e_test.cpp
   align_e2e_test.cpp licel_e2e_test.cpp offline_e2e_test.cpp web_e2e_test.cpp mqtt_e2e_test.cpp
   ../drivers/licel/server_process.cpp)
-target_link_libraries(daemon_e2e_tests PRIVATE lidar::proto lidar::formats GTest::gtest_main)
+target_link_libraries(daemon_e2e_tests PRIVATE lidar::proto lidar::formats lidar::version
+                      GTest::gtest_main)
 # lidar-sim-licel as a child process (tests/drivers/licel/server_process.*).
 target_include_directories(daemon_e2e_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/drivers
                            ${PROJECT_SOURCE_DIR}/tests/support)

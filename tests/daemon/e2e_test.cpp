@@ -16,6 +16,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <lidar/core/version.hpp>
 #include <lidar/proto/message.hpp>
 #include <optional>
 #include <string>
@@ -178,7 +179,11 @@ TEST(Daemon, MalformedUnknownAndOversizedRequestsGetTheirErrorsAndOthersAreServe
     EXPECT_TRUE(big.closed_by_peer());
     Client other(d.socket());
     EXPECT_TRUE(other.call("status.get").contains("result"));
-    EXPECT_TRUE(c.call("version.get").contains("result"));
+    // The version and commit the binary was built with: what --version prints.
+    const auto version = c.call("version.get");
+    ASSERT_TRUE(version.contains("result")) << version;
+    EXPECT_EQ(version.at("result").at("version").as_string(), lidar::package_version());
+    EXPECT_EQ(version.at("result").at("commit").as_string(), lidar::git_commit());
     EXPECT_EQ(d.terminate(), 0);
 }
 

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <boost/json.hpp>
+#include <lidar/core/version.hpp>
 
 #include "fake_server.hpp"
 #include "lidarctl_run.hpp"
@@ -329,6 +330,13 @@ TEST(LidarctlErrors, MissingSocketExitsTwoNamingIt) {
     const CtlRun from_env = run_lidarctl({"version"}, missing);
     EXPECT_EQ(from_env.status, 2);
     EXPECT_THAT(from_env.err, HasSubstr("cannot connect to " + missing));
+}
+
+TEST(LidarctlErrors, VersionNamesThePackageVersionAndCommitWithoutADaemon) {
+    const CtlRun r = run_lidarctl({"--version", "--socket", "/nonexistent/api.sock"});
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_EQ(r.out, lidar::version_line("lidarctl") + "\n");
+    EXPECT_THAT(r.out, HasSubstr(" (git "));
 }
 
 TEST(LidarctlErrors, HelpExitsZero) {

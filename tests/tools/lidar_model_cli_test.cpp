@@ -783,7 +783,13 @@ TEST(Help, DocumentsEveryOptionWithItsDefault) {
         SCOPED_TRACE(command);
         const ToolRun r = run_tool({command, "--help"});
         ASSERT_EQ(r.status, 0);
-        EXPECT_NE(all.out.find(r.out), std::string::npos) << "--help includes each command's";
+        // --help has each command's section: its heading, then the command's own help
+        // but for its "Usage:" and "Options:" lines (help2man's layout, tools/lidar-model).
+        const std::size_t table = r.out.find("\nOptions:\n");
+        ASSERT_NE(table, std::string::npos) << r.out;
+        EXPECT_NE(all.out.find("\nCommand " + std::string(command) + ":\n"), std::string::npos);
+        EXPECT_NE(all.out.find(r.out.substr(table + 10)), std::string::npos)
+            << "--help includes each command's options";
         for (const auto& option : options) {
             const auto entry = help_entry(r.out, option);
             ASSERT_TRUE(entry.has_value()) << option << " missing from\n" << r.out;

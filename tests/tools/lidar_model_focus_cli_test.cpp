@@ -1217,7 +1217,13 @@ TEST(Help, EveryFocusCommandListsEveryOption) {
         const ToolRun r = run_tool({command, "--help"});
         ASSERT_EQ(r.status, 0);
         EXPECT_EQ(r.err, "");
-        EXPECT_NE(all.out.find(r.out), std::string::npos) << "--help includes each command's";
+        // --help has each command's section: its heading, then the command's own help
+        // but for its "Usage:" and "Options:" lines (help2man's layout, tools/lidar-model).
+        const std::size_t table = r.out.find("\nOptions:\n");
+        ASSERT_NE(table, std::string::npos) << r.out;
+        EXPECT_NE(all.out.find("\nCommand " + std::string(command) + ":\n"), std::string::npos);
+        EXPECT_NE(all.out.find(r.out.substr(table + 10)), std::string::npos)
+            << "--help includes each command's options";
         EXPECT_NE(all.out.find("  lidar-model " + command + " "), std::string::npos);
         std::size_t entries = 0;
         for (const auto& line : lines_of(r.out)) entries += line.rfind("  --", 0) == 0;

@@ -73,7 +73,7 @@ NOT_QUANTITIES = {
     "seed", "id", "operation", "code", "unit_id", "serial_number", "product_ids", "recorder",
     "chip", "trigger_line", "inhibit_line", "consumer", "device", "host", "port", "tcp_port",
     "address_base", "position_address", "status_address", "alarm_code_address",
-    "single_write_function", "controller", "version", "api",
+    "single_write_function", "controller", "version", "api", "commit",
     # flags and booleans
     "record", "enabled", "journald", "tcp_enabled", "analog", "photon_counting", "can_home",
     "can_set_position", "position_input_registers", "ok", "trusted", "moving", "homing",
@@ -182,10 +182,10 @@ def lidar_model_names(program):
 
 def lidarctl_names(program):
     text = help_text(program)
-    head, _, table = text.partition("\noptions:\n")
+    head, _, table = text.partition("\nOptions:\n")
     names = {o.replace("-", "_") for o in re.findall(r"^  --([a-z0-9][a-z0-9-]*)", table, re.M)}
     # The command list shows options too; it must agree with the table.
-    names |= {o.replace("-", "_") for o in options_in(head.partition("\ncommands:\n")[2])}
+    names |= {o.replace("-", "_") for o in options_in(head.partition("\nCommands:\n")[2])}
     return names
 
 

@@ -24,5 +24,6 @@ add_executable(lidar-model
 )
 # lidar::formats reads Licel files; lidar::config reads a daemon configuration for
 # calibrate --licel (the instrument exactly as lidar-focusd knows it).
-target_link_libraries(lidar-model PRIVATE lidar::model lidar::formats lidar::config Boost::headers)
+target_link_libraries(lidar-model PRIVATE lidar::model lidar::formats lidar::config lidar::version
+                      Boost::headers)
 lidar_set_warnings(lidar-model)

@@ -5,6 +5,8 @@
 #include <exception>
 #include <string>
 
+#include <lidar/core/version.hpp>
+
 #include "cli.hpp"
 #include "commands.hpp"
 #include "lidar/model/focus.hpp"
@@ -71,10 +73,8 @@ void print_synopsis(std::string_view prefix, const Command& command, std::FILE* 
     std::fputs(text.c_str(), out);
 }
 
-void print_command_help(const Command& command, std::FILE* out) {
-    print_synopsis("Usage: lidar-model ", command, out);
-    std::fprintf(out, "\n%.*s\n\nOptions:\n", static_cast<int>(command.description.size()),
-                 command.description.data());
+// The option table of a command: each option with its value, its text from kColumn on.
+void print_options(const Command& command, std::FILE* out) {
     for (const OptionSpec& o : command.options) {
         std::string left = "  " + std::string(o.name);
         if (!o.value_name.empty()) left += " " + std::string(o.value_name);
@@ -94,26 +94,46 @@ void print_command_help(const Command& command, std::FILE* out) {
     }
 }
 
+void print_command_help(const Command& command, std::FILE* out) {
+    print_synopsis("Usage: lidar-model ", command, out);
+    std::fprintf(out, "\n%.*s\n\nOptions:\n", static_cast<int>(command.description.size()),
+                 command.description.data());
+    print_options(command, out);
+}
+
+// The layout is help2man's (man/CMakeLists.txt makes lidar-model(1) from it): "Usage:" and
+// "  or:" lines, then headings ("Commands:", "Command NAME:") that become the page's
+// subsections. No "Options:" heading: help2man would put every command after it into one
+// OPTIONS section.
 void print_help(std::FILE* out) {
     std::fputs(
-        "lidar-model: the capture-efficiency model of a fiber-coupled lidar receiver\n"
+        "Usage: lidar-model COMMAND [OPTIONS]\n"
+        "  or:  lidar-model help [COMMAND]      (also --help, and COMMAND --help)\n"
+        "  or:  lidar-model --version\n\n"
+        "The capture-efficiency model of a fiber-coupled lidar receiver\n"
         "(Jenness, Lysak, Philbrick, Appl. Opt. 36, 1997), and the focus calibration built on\n"
         "it: simulated range-binned profiles, the fit of the infinity focus, the design of a\n"
         "focus scan. Every option and output key names its unit (-m, -um, -nm, -rad, -s, -hz,\n"
         "-j, -mv; docs/GLOSSARY.md), as the configuration and the API do: q, lateral offsets\n"
         "and stage positions in micrometres, the wavelength in nanometres, the rest in SI\n"
         "units; efficiencies, A_n and counts are dimensionless.\n\n"
-        "Usage:\n",
+        "Commands (each below, with its synopsis and options):\n",
         out);
-    for (const Command* c : commands()) print_synopsis("  lidar-model ", *c, out);
+    const char* separator = "  ";
+    for (const Command* c : commands()) {
+        std::fprintf(out, "%s%.*s", separator, static_cast<int>(c->name.size()), c->name.data());
+        separator = ", ";
+    }
     std::fputs(
-        "  lidar-model help [COMMAND]      (also --help, and COMMAND --help)\n\n"
-        "Exit status: 0 on success; 2 for a bad command line or a value out of range, with\n"
+        "\n\nExit status: 0 on success; 2 for a bad command line or a value out of range, with\n"
         "one line \"lidar-model: error: OPTION: ...\" on stderr; 1 for any other failure.\n",
         out);
     for (const Command* c : commands()) {
-        std::fputs("\n", out);
-        print_command_help(*c, out);
+        std::fprintf(out, "\nCommand %.*s:\n", static_cast<int>(c->name.size()), c->name.data());
+        print_synopsis("  lidar-model ", *c, out);
+        std::fprintf(out, "\n%.*s\n\n", static_cast<int>(c->description.size()),
+                     c->description.data());
+        print_options(*c, out);
     }
 }
 
@@ -176,6 +196,11 @@ int dispatch(std::span<const std::string_view> args, std::FILE* out, const Comma
         throw UsageError("", "no command given; see 'lidar-model --help'");
     }
     const std::string_view name = args[0];
+    if (name == "--version") {
+        if (args.size() > 1) throw UsageError(std::string(args[1]), "unexpected argument");
+        std::fprintf(out, "%s\n", version_line("lidar-model").c_str());
+        return kExitOk;
+    }
     if (is_help(name) || name == "help") {
         if (name == "help" && args.size() > 1) {
             const Command* c = find_command(args[1]);

@@ -6,5 +6,6 @@ add_executable(lidar-sim-licel main.cpp options.cpp server.cpp follow_stage.cpp)
 target_include_directories(lidar-sim-licel PRIVATE ${PROJECT_SOURCE_DIR}/drivers/src)
 # lidar::proto: Boost.JSON's implementation, compiled once there (--follow-stage reads the
 # daemon's status.get reply).
-target_link_libraries(lidar-sim-licel PRIVATE lidar::drivers_sim lidar::proto Boost::headers)
+target_link_libraries(lidar-sim-licel PRIVATE lidar::drivers_sim lidar::proto lidar::version
+                      Boost::headers)
 lidar_set_warnings(lidar-sim-licel)

@@ -1,5 +1,6 @@
 // build/bin/lidar-sim-licel: see `lidar-sim-licel --help`.
 #include <cstdio>
+#include <lidar/core/version.hpp>
 #include <exception>
 #include <string_view>
 #include <vector>
@@ -15,6 +16,10 @@ int main(int argc, char** argv) {
     } catch (const lidar::sim_licel::UsageError& e) {
         std::fprintf(stderr, "lidar-sim-licel: %s\nTry 'lidar-sim-licel --help'.\n", e.what());
         return 2;
+    }
+    if (options.version) {
+        std::printf("%s\n", lidar::version_line("lidar-sim-licel").c_str());
+        return 0;
     }
     if (options.help) {
         std::fputs(lidar::sim_licel::help_text().c_str(), stdout);

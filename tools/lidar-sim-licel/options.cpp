@@ -43,6 +43,7 @@ constexpr Spec kSpecs[] = {
     {"--appended-text", "TEXT",
      "append TEXT (printable ASCII) to every text reply, as real controllers\n"
      "    append undocumented text to some"},
+    {"--version", "", "print the version and git commit and exit"},
     {"--help", "", "print this help and exit"},
 };
 
@@ -79,9 +80,11 @@ std::uint64_t whole(std::string_view option, std::string_view text, std::uint64_
 
 }  // namespace
 
+// The layout is help2man's (man/CMakeLists.txt makes lidar-sim-licel(1) from it): "Usage:",
+// an "Options:" heading, each option's text two spaces after it or on the next line.
 std::string help_text() {
     std::string s =
-        "usage: lidar-sim-licel --tcp HOST:PORT [options]\n"
+        "Usage: lidar-sim-licel --tcp HOST:PORT [options]\n"
         "\n"
         "A Licel Ethernet controller with transient recorders, on the Licel TCP/IP command\n"
         "protocol as Licel's own client library uses it (*IDN?, CAP?, SELECT, RANGE, THRESHOLD,\n"
@@ -92,14 +95,14 @@ std::string help_text() {
         "environment\n"
         "variable LIDAR_SIM_LICEL_TRACE set, every command received is logged on stderr.\n"
         "\n"
-        "options:\n";
+        "Options:\n";
     for (const auto& spec : kSpecs) {
         std::string head = "  " + std::string(spec.name);
         if (!spec.value.empty()) head += " " + std::string(spec.value);
-        if (head.size() < 24)
+        if (head.size() + 2 <= 24)
             head.resize(24, ' ');
         else
-            head += "  ";
+            head += "\n" + std::string(24, ' ');
         std::string help(spec.help);
         for (std::size_t at = help.find("\n    "); at != std::string::npos;
              at = help.find("\n    ", at + 1)) {
@@ -148,6 +151,8 @@ Options parse_options(const std::vector<std::string_view>& args) {
         const std::string_view n = spec->name;
         if (n == "--help") {
             o.help = true;
+        } else if (n == "--version") {
+            o.version = true;
         } else if (n == "--tcp") {
             const auto colon = value.rfind(':');
             if (colon == std::string_view::npos || colon == 0 || colon + 1 == value.size()) {
@@ -214,7 +219,9 @@ Options parse_options(const std::vector<std::string_view>& args) {
             o.appended_text = std::string(value);
         }
     }
-    if (!o.help && !have_tcp) throw UsageError("--tcp: required option is missing");
+    if (!o.help && !o.version && !have_tcp) {
+        throw UsageError("--tcp: required option is missing");
+    }
     return o;
 }
 

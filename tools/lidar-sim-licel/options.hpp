@@ -21,6 +21,7 @@ enum class Channels { photon, analog, both };
 
 struct Options {
     bool help = false;
+    bool version = false;  // --version: print it and exit
     std::string host;         // --tcp HOST:PORT
     std::uint16_t port = 0;   // 0: ephemeral
     double s0_um = 0.0;       // stage z of the infinity focus (hidden truth)

@@ -8,5 +8,5 @@ target_link_libraries(lidar_sim_stage_core PUBLIC lidar::drivers_sim)
 lidar_set_warnings(lidar_sim_stage_core)
 
 add_executable(lidar-sim-stage main.cpp)
-target_link_libraries(lidar-sim-stage PRIVATE lidar_sim_stage_core PkgConfig::LIBMODBUS)
+target_link_libraries(lidar-sim-stage PRIVATE lidar_sim_stage_core lidar::version PkgConfig::LIBMODBUS)
 lidar_set_warnings(lidar-sim-stage)

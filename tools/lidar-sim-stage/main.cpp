@@ -19,6 +19,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <lidar/core/version.hpp>
 #include <lidar/drivers/sim/stage.hpp>
 #include <mutex>
 #include <random>
@@ -47,22 +48,39 @@ static_assert(lidar::tools::simstage::kIllegalFunction == MODBUS_EXCEPTION_ILLEG
 static_assert(lidar::tools::simstage::kIllegalDataAddress == MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
 static_assert(lidar::tools::simstage::kIllegalDataValue == MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
 
+// The layout is help2man's (man/CMakeLists.txt makes lidar-sim-stage(1) from it): "Usage:"
+// and "  or:" lines, an "Options:" heading, two spaces between an option and its text.
 constexpr const char* kUsage =
-    R"(usage: lidar-sim-stage --preset NAME (--tcp HOST:PORT | --rtu DEVICE --baud N --parity N|E|O)
-                       [--unit-id N] [--stop-bits 1|2] [--steps-per-um X]
-                       [--velocity-um-s V] [--accel-um-s2 A] [--backlash-um B]
-                       [--noise-um S] [--start-position-um P] [--seed N]
-                       [--time-scale X]
+    R"(Usage: lidar-sim-stage --preset NAME --tcp HOST:PORT [options]
+  or:  lidar-sim-stage --preset NAME --rtu DEVICE --baud N --parity N|E|O [options]
 
 A Modbus slave exposing the register map of one motor controller, backed by the
-simulated focus stage. Presets: oriental-az, leadshine-pr, applied-motion.
---tcp HOST:PORT   listen on TCP (port 0 picks a free port; the real one is printed)
---rtu DEVICE      serve Modbus RTU on a serial device or pseudo-terminal; answers are
-                  paced at the wire time of --baud, since a pseudo-terminal has none
---time-scale X    the mechanism moves X times faster than real time, X in [0.001, 10000]
-                  (default 1: real time); the link's timing stays real
+simulated focus stage. Once ready, it prints a line "listening on ...".
 
-Prints "listening on ..." once ready. Commands on standard input, one per line:
+Options:
+  --preset NAME          the controller: oriental-az, leadshine-pr or applied-motion
+  --tcp HOST:PORT        listen on TCP (port 0 picks a free port; the real one is printed)
+  --rtu DEVICE           serve Modbus RTU on a serial device or pseudo-terminal; answers
+                         are paced at the wire time of --baud, since a pseudo-terminal has
+                         none
+  --baud N               RTU bit rate (default 115200)
+  --parity N|E|O         RTU parity (default N)
+  --stop-bits 1|2        RTU stop bits (default 1)
+  --unit-id N            Modbus unit id, 1..247 (default 1)
+  --steps-per-um X       motor steps per um (default: the preset's)
+  --velocity-um-s V      the mechanism's run speed, um/s (default 5000)
+  --accel-um-s2 A        its acceleration, um/s^2 (default 50000)
+  --backlash-um B        its lost motion between motor and carriage, um (default 0)
+  --noise-um S           the RMS noise of its position read-back, um (default 0)
+  --start-position-um P  its position at power-on, um (default 1234)
+  --seed N               seed of the read-back noise (default 1)
+  --time-scale X         the mechanism moves X times faster than real time, X in
+                         [0.001, 10000] (default 1: real time); the link's timing stays
+                         real
+  --version              print the version and git commit and exit
+  --help                 print this help and exit
+
+Commands on standard input (one per line):
   state              print the simulated mechanism's state
   slow MS            delay every answer by MS milliseconds (0: off)
   silent             stop answering (requests time out)
@@ -119,6 +137,10 @@ Options parse(int argc, char** argv) {
         const std::string a = argv[i];
         if (a == "--help" || a == "-h") {
             std::fputs(kUsage, stdout);
+            std::exit(0);
+        }
+        if (a == "--version") {
+            std::printf("%s\n", lidar::version_line("lidar-sim-stage").c_str());
             std::exit(0);
         }
         if (i + 1 >= argc) usage_error(a + " needs a value");

@@ -16,8 +16,7 @@ add_library(lidarctl_app STATIC
   options.cpp
   progress.cpp
 )
-target_link_libraries(lidarctl_app PUBLIC lidarctl_connection PRIVATE lidar::mqtt spdlog::spdlog)
-target_compile_definitions(lidarctl_app PRIVATE LIDAR_VERSION="${PROJECT_VERSION}")
+target_link_libraries(lidarctl_app PUBLIC lidarctl_connection PRIVATE lidar::mqtt lidar::version spdlog::spdlog)
 lidar_set_warnings(lidarctl_app)
 # GCC 12 reports -Wnull-dereference inside Boost.Asio's scheduler after inlining.
 set_source_files_properties(fleet.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)

@@ -18,16 +18,14 @@
 #include <string>
 #include <vector>
 
+#include <lidar/core/version.hpp>
+
 #include "commands.hpp"
 #include "connection.hpp"
 #include "errors.hpp"
 #include "fleet.hpp"
 #include "options.hpp"
 #include "progress.hpp"
-
-#ifndef LIDAR_VERSION
-#define LIDAR_VERSION "unknown"
-#endif
 
 namespace lidar::ctl {
 namespace {
@@ -465,10 +463,13 @@ int cmd_version(Context& c) {
         c.print_json(r);
         return kExitOk;
     }
-    print_line(c.out,
-               "lidarctl " LIDAR_VERSION " (API " + std::to_string(proto::kApiVersion) + ")");
-    print_line(c.out, "lidar-focusd " + text(member(r, "version")) + " (API " +
-                          text(member(r, "api")) + ")");
+    print_line(c.out, version_line("lidarctl") + " (API " + std::to_string(proto::kApiVersion) +
+                          ")");
+    // A daemon older than the commit field says nothing about it.
+    const json::value& commit = member(r, "commit");
+    print_line(c.out, "lidar-focusd " + text(member(r, "version")) + " (git " +
+                          (commit.is_string() ? text(commit) : std::string("unknown")) +
+                          ") (API " + text(member(r, "api")) + ")");
     if (!(member(r, "api") == json::value(proto::kApiVersion))) {
         std::fprintf(c.err, "lidarctl: warning: the daemon speaks API %s, lidarctl API %d\n",
                      text(member(r, "api")).c_str(), proto::kApiVersion);
@@ -945,24 +946,60 @@ constexpr auto kCommands = std::to_array<Command>({
 constexpr auto kTargetModes =
     std::to_array<std::string_view>({"infinity", "max-capture", "dynamic-range", "given-q"});
 
+// One entry of the help's lists: LEFT, then TEXT from column kHelpColumn on (on the next
+// line when LEFT is too long), wrapped at kHelpWidth. Two spaces at least between the two:
+// help2man (man/CMakeLists.txt) pairs them only so.
+constexpr std::size_t kHelpColumn = 32;
+constexpr std::size_t kHelpWidth = 96;
+
+void print_entry(std::FILE* out, const std::string& left, std::string_view text) {
+    std::string line = "  " + left;
+    if (line.size() + 2 > kHelpColumn) {
+        std::fprintf(out, "%s\n", line.c_str());
+        line.clear();
+    }
+    line.resize(kHelpColumn, ' ');
+    std::size_t used = kHelpColumn;
+    while (!text.empty()) {
+        const std::size_t space = text.find(' ');
+        const std::string_view word = text.substr(0, space);
+        if (used > kHelpColumn && used + 1 + word.size() > kHelpWidth) {
+            std::fprintf(out, "%s\n", line.c_str());
+            line.assign(kHelpColumn, ' ');
+            used = kHelpColumn;
+        }
+        if (used > kHelpColumn) {
+            line += ' ';
+            ++used;
+        }
+        line += word;
+        used += word.size();
+        text = space == std::string_view::npos ? std::string_view{} : text.substr(space + 1);
+    }
+    std::fprintf(out, "%s\n", line.c_str());
+}
+
+// The layout is help2man's: "Usage:", a "Commands:" heading (a subsection of the man page's
+// description) and an "Options:" one (its OPTIONS section).
 void print_help(std::FILE* out) {
-    std::fprintf(out, "usage: lidarctl [OPTIONS] COMMAND [ARGS]\n\ncommands:\n");
-    for (const Command& c : kCommands) {
-        std::string left =
-            std::string(c.name) + (c.usage.empty() ? "" : " ") + std::string(c.usage);
-        std::fprintf(out, "  %s\n      %s\n", left.c_str(), std::string(c.summary).c_str());
-    }
-    std::fprintf(out, "\noptions:\n");
-    for (const OptionSpec& o : option_table()) {
-        std::string left =
-            std::string(o.name) + (o.value_name.empty() ? "" : " " + std::string(o.value_name));
-        std::fprintf(out, "  %s\n      %s\n", left.c_str(), std::string(o.help).c_str());
-    }
     std::fprintf(out,
-                 "\nLong operations (stage move/move-relative/home, acquire, focus calibrate,\n"
+                 "Usage: lidarctl [OPTIONS] COMMAND [ARGS]\n\n"
+                 "The command-line client of lidar-focusd, over its Unix socket (or TCP).\n"
+                 "Long operations (stage move/move-relative/home, acquire, focus calibrate,\n"
                  "focus set-target) are awaited with progress on stderr unless --no-wait.\n"
                  "Exit status: 0 ok, 1 the daemon or the operation failed, 2 usage error or\n"
-                 "no connection.\n");
+                 "no connection.\n\nCommands:\n");
+    for (const Command& c : kCommands) {
+        print_entry(out, std::string(c.name) + (c.usage.empty() ? "" : " ") + std::string(c.usage),
+                    c.summary);
+    }
+    std::fprintf(out, "\nOptions:\n");
+    for (const OptionSpec& o : option_table()) {
+        print_entry(out,
+                    std::string(o.name) +
+                        (o.value_name.empty() ? "" : " " + std::string(o.value_name)),
+                    o.help);
+    }
 }
 
 const Command& find_command(const std::vector<std::string_view>& words, std::size_t& used) {
@@ -1006,6 +1043,10 @@ int run_checked(std::span<const std::string_view> args, const char* socket_from_
     const CommandLine line(args);
     if (line.given("--help")) {
         print_help(out);
+        return kExitOk;
+    }
+    if (line.given("--version")) {
+        print_line(out, version_line("lidarctl"));
         return kExitOk;
     }
     std::size_t used = 0;

@@ -21,6 +21,7 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
     {"--no-wait", "", "do not wait for a long operation to end; print its id"},
     {"--timeout-s", "S", "seconds to wait for the connection and each reply (default 10)"},
     {"--help", "", "print this help"},
+    {"--version", "", "print lidarctl's version and git commit (lidarctl version: the daemon's too)"},
     {"--axis", "AXIS", "stage axis: z (default), x, y, tip or tilt"},
     {"--rate-hz", "HZ", "laser repetition rate for laser start, Hz (default: the configured rate)"},
     {"--shots", "N", "laser shots per profile"},
@@ -42,7 +43,8 @@ constexpr auto kOptions = std::to_array<OptionSpec>({
 });
 
 constexpr auto kGlobal = std::to_array<std::string_view>(
-    {"--socket", "--tcp", "--token-file", "--json", "--no-wait", "--timeout-s", "--help"});
+    {"--socket", "--tcp", "--token-file", "--json", "--no-wait", "--timeout-s", "--help",
+     "--version"});
 
 std::string quoted(std::string_view text) {
     return "'" + std::string(text) + "'";
