@@ -57,6 +57,7 @@ if(LIDAR_BUILD_FUZZERS)
 endif()
 
 find_package(Boost 1.81 REQUIRED)
+include(cmake/LidarInstall.cmake)
 
 # lidar::core first: every library below links it.
 add_subdirectory(core)
@@ -69,6 +70,8 @@ add_subdirectory(mqtt)
 add_subdirectory(daemon)
 add_subdirectory(tools)
 add_subdirectory(systemd)
+add_subdirectory(man)
+add_subdirectory(docs)
 
 if(LIDAR_BUILD_TESTS)
   enable_testing()

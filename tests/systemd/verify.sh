@@ -8,18 +8,26 @@
 #      syntax check of every rule line here) and the Tic rule lists every product id;
 #   4. systemd-analyze verify reports nothing about the unit: any line about it, even one
 #      that systemd calls "ignoring" (an unknown key, a bad value), fails;
-#   5. systemd-analyze security --offline rates the unit's exposure at most 2.5, so that
+#   5. systemd-analyze security --offline rates the unit's exposure at most 2.0, so that
 #      losing a hardening setting fails.
 # Exit 0 when all pass, 1 when one fails, 77 (CTest SKIP_RETURN_CODE) when the checks
 # that can run passed but the unit's ExecStart binary (the daemon) was not installed, or
 # when systemd's tools are missing.
 #
-# Usage: verify.sh BUILD_DIR [CMAKE]
+# Usage: verify.sh BUILD_DIR [CMAKE]   install BUILD_DIR into a scratch root and check it
+#        verify.sh --root ROOT          check what is installed under ROOT (the Debian
+#                                       package unpacked there: tests/packaging)
 set -uo pipefail
 
-build=${1:?usage: verify.sh BUILD_DIR [CMAKE]}
-cmake=${2:-cmake}
-readonly skip_code=77 max_exposure=25 # systemd-analyze --threshold is exposure x 10
+usage="usage: verify.sh BUILD_DIR [CMAKE] | verify.sh --root ROOT"
+given_root=
+if [[ ${1:-} == --root ]]; then
+    given_root=${2:?$usage}
+else
+    build=${1:?$usage}
+    cmake=${2:-cmake}
+fi
+readonly skip_code=77 max_exposure=20 # systemd-analyze --threshold is exposure x 10
 failed=0
 
 note() { printf 'systemd.verify: %s\n' "$*"; }
@@ -39,11 +47,11 @@ work=$(mktemp -d "${TMPDIR:-/tmp}/lidar-systemd-verify.XXXXXX") || exit 1
 trap 'rm -rf "$work"' EXIT
 root=$work/root
 
-# DESTDIR rather than --prefix: the unit has the configured absolute paths baked in
-# (ExecStart=<bindir>/lidar-focusd, <sysconfdir>/...), and DESTDIR puts every file at
-# $root/<that path>, where the checks below find it. --prefix would move the files but
-# not the paths inside the unit.
-if ! DESTDIR=$root "$cmake" --install "$build" > "$work/install.log" 2>&1; then
+# DESTDIR puts every file at $root/<its path>, where the checks below find it, and leaves
+# the paths inside the unit those of the real install.
+if [[ -n $given_root ]]; then
+    root=$given_root
+elif ! DESTDIR=$root "$cmake" --install "$build" > "$work/install.log" 2>&1; then
     cat "$work/install.log"
     fail "cmake --install $build failed (is the tree built?)"
     exit 1
@@ -55,7 +63,7 @@ sysusers=$(find_one '*/sysusers.d/lidar-focusd.conf')
 tic_rules=$(find_one '*/udev/rules.d/60-lidar-focusd-tic.rules')
 gpio_rules=$(find_one '*/udev/rules.d/60-lidar-focusd-gpio.rules')
 for f in unit sysusers tic_rules gpio_rules; do
-    [[ -n ${!f} ]] || fail "cmake --install did not install the $f file"
+    [[ -n ${!f} ]] || fail "no $f file is installed under $root"
 done
 ((failed)) && exit 1
 note "installed: ${unit#"$root"}, ${sysusers#"$root"}, ${tic_rules#"$root"}, ${gpio_rules#"$root"}"
