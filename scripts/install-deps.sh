@@ -12,6 +12,9 @@ packages=(
   socat python3-pymodbus python3-serial python3-serial-asyncio
   libmosquitto-dev mosquitto mosquitto-clients openssl
   chromium
+  # The Debian package (scripts/build-deb.sh, tests/packaging), its man pages and the
+  # bash completion's test; git names the commit the programs report.
+  git python3 dpkg-dev debhelper lintian help2man man-db bash-completion
 )
 
 # Node.js and npm for the web page's JavaScript (uPlot, compiled into the daemon) and its

@@ -8,3 +8,14 @@ set_tests_properties(manpages.config PROPERTIES
   LABELS "manpages;unit"
   SKIP_RETURN_CODE 77
   TIMEOUT 60)
+
+# manpages.help: the pages help2man made from the programs' --help (man/) carry every
+# option and command the help lists, with NAME, SYNOPSIS and OPTIONS where they belong.
+# Skipped (exit 77) in a tree built without man pages (LIDAR_BUILD_MANPAGES=OFF).
+add_test(NAME manpages.help
+  COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/help_manpages_test.py ${PROJECT_SOURCE_DIR}
+          ${CMAKE_BINARY_DIR}/man ${LIDAR_OUTPUT_DIRECTORY})
+set_tests_properties(manpages.help PROPERTIES
+  LABELS "manpages;integration"
+  SKIP_RETURN_CODE 77
+  TIMEOUT 60)
