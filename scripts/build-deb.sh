@@ -52,7 +52,8 @@ echo "build-deb: building lidar-focus $version (git $commit) in $tree"
 (
     cd "$tree"
     export LIDAR_GIT_COMMIT=$commit
-    export DEB_BUILD_OPTIONS="parallel=$(nproc) ${DEB_BUILD_OPTIONS:-}"
+    DEB_BUILD_OPTIONS="parallel=$(nproc) ${DEB_BUILD_OPTIONS:-}"
+    export DEB_BUILD_OPTIONS
     dpkg-buildpackage -us -uc -b
 ) > "$out/build.log" 2>&1 || {
     tail -n 60 "$out/build.log"

@@ -23,7 +23,7 @@ fail() {
     printf 'install_layout: FAIL: %s\n' "$*"
     failed=1
 }
-# shellcheck source=layout.sh
+# shellcheck source-path=SCRIPTDIR source=layout.sh
 source "$(dirname "$0")/layout.sh"
 
 if ! grep -q '^LIDAR_BUILD_MANPAGES:BOOL=ON' "$build/CMakeCache.txt"; then

@@ -1,3 +1,4 @@
+# shellcheck shell=bash
 # Checks shared by install_layout.sh and package_test.sh (sourced): that everything a
 # deployment needs is under ROOT, and that every path the installed files name (the
 # unit's ExecStart=, --config and Documentation=, the sysusers.d file's own path, the man
@@ -6,7 +7,7 @@
 
 # check_layout ROOT: finds the installed files under ROOT wherever the prefix put them.
 check_layout() {
-    local root=$1 unit sysusers bin config docdir mandir
+    local root=$1 unit sysusers bin config mandir
     unit=$(find "$root" -path '*/systemd/system/lidar-focusd.service' -type f | head -n 1)
     sysusers=$(find "$root" -path '*/sysusers.d/lidar-focusd.conf' -type f | head -n 1)
     if [[ -z $unit || -z $sysusers ]]; then

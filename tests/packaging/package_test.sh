@@ -27,7 +27,7 @@ fail() {
     printf 'packaging.deb: FAIL: %s\n' "$*"
     failed=1
 }
-# shellcheck source=layout.sh
+# shellcheck source-path=SCRIPTDIR source=layout.sh
 source "$here/layout.sh"
 
 for tool in dpkg-buildpackage dpkg-deb dpkg-parsechangelog dh lintian; do
@@ -97,10 +97,10 @@ note "lintian: $(grep -c '^E: ' "$work/lintian.txt") errors, $(grep -c '^W: ' "$
 
 # --- 3. ---
 root=$work/root
-dpkg -x "$main_deb" "$root" && dpkg -x "$tools_deb" "$root" || {
+if ! dpkg -x "$main_deb" "$root" || ! dpkg -x "$tools_deb" "$root"; then
     fail "dpkg -x failed"
     exit 1
-}
+fi
 check_layout "$root"
 [[ -x $root/usr/sbin/lidar-focusd && -x $root/usr/bin/lidarctl && -x $root/usr/bin/lidar-model ]] ||
     fail "the programs are not in /usr/sbin and /usr/bin"
