@@ -258,11 +258,14 @@ TEST(Mqtt, ACalibrationsResultArrivesAsAnEventAndAsRetainedState) {
     EXPECT_EQ(e.at("kind").as_string(), "calibrate");
     EXPECT_TRUE(e.at("ok").as_bool());
     EXPECT_TRUE(e.contains("seq") && e.contains("time"));
-    const auto retained = sub.wait(kBase + "/calibration/s0", 5s);
+    // The birth clears the calibration's values (empty payloads: no calibration yet), and a
+    // subscriber that connected before it sees those first: wait for the values.
+    const auto set = [](const std::string& p) { return !p.empty(); };
+    const auto retained = sub.wait(kBase + "/calibration/s0", 5s, set);
     ASSERT_TRUE(retained);
     EXPECT_NEAR(std::stod(retained->payload), s0, 0.006);
-    EXPECT_TRUE(sub.wait(kBase + "/calibration/verdict", 2s));
-    EXPECT_TRUE(sub.wait(kBase + "/calibration/age", 2s));
+    EXPECT_TRUE(sub.wait(kBase + "/calibration/verdict", 2s, set));
+    EXPECT_TRUE(sub.wait(kBase + "/calibration/age", 2s, set));
     // Each profile of the scan has its summary, with the signal at the configured ranges.
     const auto summary = sub.wait(kBase + "/acquisition/summary", 2s);
     ASSERT_TRUE(summary);
