@@ -453,7 +453,13 @@ async function checkLoad(ctx) {
   assertNoBrowserErrors(ctx, 'while loading the page');
   const conn = (await text(page, '#conn')).trim();
   if (conn !== 'connected') fail(`#conn shows '${conn}', expected 'connected'`);
-  return `HTTP 200${csp ? ' with CSP' : ''}, connected, state '${(await text(page, '#state')).trim()}', no console error`;
+  // The build the page talks to: version.get's version and commit, as --version prints them.
+  const version = (await text(page, '#version')).trim();
+  const { version: v, commit } = await page.evaluate(() => window.lidarPage.last.version);
+  if (!commit || version !== `v${v} (${commit}) · API 1`) {
+    fail(`#version shows '${version}', expected 'v${v} (${commit}) · API 1'`);
+  }
+  return `HTTP 200${csp ? ' with CSP' : ''}, connected, state '${(await text(page, '#state')).trim()}', ${version}, no console error`;
 }
 
 async function checkReadOnly(ctx) {

@@ -425,7 +425,8 @@
     }
     rpc.call('version.get').then((v) => {
       last.version = v;
-      setText('version', `v${v.version} · API ${v.api}`);
+      // The commit names the exact build (version.get; absent from older daemons).
+      setText('version', `v${v.version}${v.commit ? ` (${v.commit})` : ''} · API ${v.api}`);
     }, () => {});
     for (const read of allReads) read.request();
   }
