@@ -34,18 +34,27 @@ if git -C "$src" rev-parse --git-dir > /dev/null 2>&1; then
 fi
 version=$(dpkg-parsechangelog -l debian/changelog -S Version)
 
-# OUT_DIR is emptied first: only a directory this script made (it holds .lidar-build-deb),
-# an empty one or none, never the tree or a place above it.
+# OUT_DIR is emptied first: only a directory that holds nothing but what this script writes
+# (or nothing), never the tree, a place above it, or anyone's other files.
 case "$src/" in
     "$out"/*) echo "build-deb: OUT_DIR $out holds the source tree" >&2 && exit 1 ;;
 esac
-if [[ -e $out && ! -f $out/.lidar-build-deb && -n $(ls -A "$out" 2> /dev/null) ]] || [[ -e $out && ! -d $out ]]; then
-    echo "build-deb: $out exists and is not a directory this script made; choose another OUT_DIR" >&2
-    exit 1
+if [[ -e $out ]]; then
+    [[ -d $out ]] || { echo "build-deb: OUT_DIR $out is not a directory" >&2 && exit 1; }
+    for entry in "${out%/}"/* "${out%/}"/.[!.]*; do
+        [[ -e $entry ]] || continue
+        case ${entry##*/} in
+            lidar-focus*.deb | lidar-focus*.buildinfo | lidar-focus*.changes | build.log | lintian.txt | src) ;;
+            *)
+                echo "build-deb: OUT_DIR $out holds $entry, which this script did not write;" \
+                    "choose another OUT_DIR" >&2
+                exit 1
+                ;;
+        esac
+    done
 fi
 rm -rf "$out"
 mkdir -p "$out"
-touch "$out/.lidar-build-deb"
 tree=$out/src/lidar-focus-$version
 mkdir -p "$tree"
 if [[ $commit != unknown ]]; then
